@@ -35,7 +35,7 @@ STEP_MM = 2.0
 GOAL_RATIO = 1.25
 BASELINES = ("pahf", "fabrik", "crrik", "jacobian")
 SLOW_BASELINES = ("pso",)  # Paths 1-3 only
-ITERATIONS = (0, 1, 2, 4, 8, 16)
+ITERATIONS = (0, 1, 2, 4, 8)
 BUDGETS_US = (25.0, 50.0, 75.0, 100.0, 150.0)
 FIGURE = FilePath(__file__).resolve().parents[1] / "docs" / "img" / "pahf_refine_tradeoff.png"
 

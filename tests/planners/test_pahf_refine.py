@@ -121,22 +121,58 @@ def test_streaming_equals_batch(sim3):
     np.testing.assert_array_equal(np.array(streamed), batch.configs[1:])
 
 
-def test_growth_starts_act_and_keep_the_guarantees(sim3):
-    """On a random-set path whose optimum grows a proximal segment first, the growth starts keep
-    every per-step guarantee and lower Error_path well below the run without them."""
+def test_near_the_optimum_where_the_last_segment_rests_on_a_bound(sim3):
+    """A random-set path whose optimum grows segment 1 while the others rest on length_min:
+    with or without growth starts, every per-step guarantee holds and Error_path is within
+    1.25x of the (independent, SLSQP) ``optimal`` planner's."""
     from contiplan.learning.sampling import EVALUATION_STREAM, sample_paths
 
     params = sample_paths(sim3, 0, np.arange(38), EVALUATION_STREAM)[37]
     path = Path.from_pcc(sim3, params, 2.0)
-    errors = {}
+    optimum = make_planner("optimal", sim3).track(path).error_mm
     for growth in (0.0, 2.0):
         planner = PAHFRefine(sim3, growth_starts=growth)
         result = planner.track(path)
         assert result.completed, result.status
         assert result.tip_error_mm.max() < 1e-6
         assert np.all(np.array(planner.deviation_) <= np.array(planner.warm_deviation_))
-        errors[growth] = result.error_mm
-    assert errors[2.0] < 0.5 * errors[0.0]
+        assert result.error_mm < 1.25 * optimum
+
+
+def test_minimax_step_matches_a_general_solver():
+    """The dual active-set minimax step equals SLSQP on the epigraph form of the same model."""
+    from scipy.optimize import minimize
+
+    from contiplan.planners._refine_kernels import minimax_step_kernel
+
+    rng = np.random.default_rng(3)
+    for count, size in ((1, 3), (4, 6), (12, 6), (9, 12)):
+        gradients = rng.normal(size=(count, size))
+        values = rng.uniform(0.5, 1.0, count)
+        root = rng.normal(size=(size, size))
+        curvature = root @ root.T + 0.5 * np.eye(size)
+        step, weights = np.empty(size), np.empty(count)
+        minimax_step_kernel(gradients, values, count, np.linalg.inv(curvature), step, weights)
+
+        def model(s, g=gradients, v=values, c=curvature):
+            return np.max(v + g @ s) + 0.5 * s @ c @ s
+
+        def epigraph(z, c=curvature):
+            return z[-1] + 0.5 * z[:-1] @ c @ z[:-1]
+
+        def above(z, g=gradients, v=values):
+            return z[-1] - v - g @ z[:-1]
+
+        reference = minimize(
+            epigraph,
+            np.zeros(size + 1),
+            constraints=[{"type": "ineq", "fun": above}],
+            method="SLSQP",
+            options={"ftol": 1e-12, "maxiter": 500},
+        )
+        assert weights.min() >= 0.0 and abs(weights.sum() - 1.0) < 1e-12
+        assert model(step) <= model(reference.x[:-1]) + 1e-7
+        np.testing.assert_allclose(step, reference.x[:-1], atol=1e-4)
 
 
 @pytest.mark.parametrize("robot_name", ["proto2", "five"])
@@ -163,7 +199,7 @@ def test_time_budget_bounds_the_iterations(sim3):
     planner = PAHFRefine(sim3, iterations=6, budget_us=1e5)
     result = planner.track(path)
     assert result.completed and result.tip_error_mm.max() < 1e-6
-    assert max(planner.iterations_) <= 6
+    assert max(planner.iterations_) <= 6 + planner.fine_iterations
     assert np.all(np.array(planner.deviation_) <= np.array(planner.warm_deviation_))
     # A budget too small for any iteration leaves PAHF's answer.
     tiny = PAHFRefine(sim3, budget_us=1e-3).track(path)

@@ -1,27 +1,32 @@
-"""Compiled kernels of the ``pahf-refine`` planner: a damped Newton refine of ``d_k`` per step.
+"""Compiled kernels of the ``pahf-refine`` planner: a damped minimax SQP refine of ``d_k``.
 
 Variables: the curvature coordinates (:mod:`contiplan.kinematics.curvature`) of the first n-1
 segments, ``x = [L_1..L_{n-1}, kx_1..kx_{n-1}, ky_1..ky_{n-1}]`` (smooth through straight
 segments). The last segment is always the arc from their end frame to ``Q_k``
 (:func:`~contiplan.planners.objective.project_tip_kernel`), so the tip is on ``Q_k`` by
-construction; a trial whose last arc would break a limit is rejected. Linearised, that arc is
+construction. Linearised, that arc is
 ``dq_n = -A^-1 B dx`` (``A``, ``B``: the tip Jacobian's columns of the last segment and of
 ``x``), so a sample's reduced Jacobian ``J_x - J_n A^-1 B`` is the body's motion in the null
 space of the tip Jacobian.
 
-Objective: the log-sum-exp smooth maximum of the sample distances ``d_s`` at temperature tau,
-``f = max d + tau log sum exp((d_s - max d) / tau)``, with gradient ``gbar = sum w_s g_s``
-(``g_s = r_s^T J_s / d_s``, ``w`` the softmax weights) and Hessian
-``sum w_s (H_s + g_s g_s^T / tau) - gbar gbar^T / tau``, where ``H_s = J_s^T P_s J_s / d_s`` is
-the Gauss-Newton curvature of one distance (``P_s`` projects out the residual and the nearest
-edge's direction: a distance to a line grows quadratically across it). Levenberg-Marquardt
-damping, acceptance on ``f``, tau shrunk with the maximum (continuation).
+Step (:func:`minimax_iteration_kernel`): a damped SQP step on the maximum of the sample
+distances ``d_s``, ``min_s max_j (d_j + g_j . s) + 0.5 s^T B s`` over the candidate samples (the
+local maxima of ``d`` along the body within half of the maximum, and their neighbours;
+``g_j = r_j^T J_j / d_j``), solved exactly through its dual, a small QP on the simplex
+(:func:`simplex_qp_kernel`, an active-set method). ``B`` is the Gauss-Newton curvature
+``sum w_j J_j^T P_j J_j / d_j`` (``P_j`` projects out the residual and the nearest edge's
+direction: a distance to a line grows quadratically across it; ``w`` the softmax weights at
+temperature tau) plus Levenberg-Marquardt damping in body displacement (a bending component
+counts a 50 mm lever), adapted on acceptance of the true maximum. A length on a bound that the
+step pushes out is held; the last segment's length on a bound is held to first order
+(``B^-1`` restricted to ``dL_n = 0``) and, if the refitted arc still crosses it, clamped there
+and the tip moved back onto ``Q_k`` by Newton steps on the other coordinates.
 
-Speed: only samples with a non-negligible softmax weight (a handful near the maximum) and the
-tip need a Jacobian, so Jacobian rows are computed per sample on demand from the segment frames;
-sample positions use a sin/cos recurrence along each segment; distances come from a local
-nearest-edge search (:mod:`contiplan.planners._refine_track`) and the maximum is made exact at
-the start and the end of a step.
+Speed: only the candidates and the tip need a Jacobian, so Jacobian rows are computed per
+sample on demand from the segment frames; sample positions use a sin/cos recurrence along each
+segment; distances come from a local nearest-edge search
+(:mod:`contiplan.planners._refine_track`) and the maximum is made exact at the start and the
+end of a step.
 """
 
 from __future__ import annotations
@@ -40,14 +45,24 @@ S_TIP, S_RESTORED = 9, 10
 STATE_SIZE = 11
 
 _TIP_OK_MM = 1e-9
-_LAMBDA_START, _LAMBDA_MIN, _LAMBDA_MAX = 1e-3, 1e-7, 1e8
+_LAMBDA_START, _LAMBDA_MIN, _LAMBDA_MAX = 1e-1, 1e-7, 1e8
 _ATTEMPTS = 4
 # Samples whose softmax weight is below this do not enter the gradient or the Hessian.
 _WEIGHT_FLOOR = 1e-6
 # A length this close to a bound (mm) sits on it.
 _BOUND_SLACK = 1e-9
+# The last segment's length this close to a bound (mm) is held there by the step.
+_LAST_BOUND_SLACK = 1e-6
+# Samples at least this fraction of the maximum distance enter the minimax step.
+_CANDIDATE_FRACTION = 0.5
+_BEND_LEVER_MM = 50.0
 # Newton steps of the tip restoration after PAHF's update missed Q_k.
 _RESTORE_STEPS = 12
+# A trial whose last arc misses Q_k by more than this (mm) after the clamp to its limits is
+# rejected rather than restored.
+_RESTORE_MISS_MM = 1.0
+# Newton steps of that restoration (the miss is of second order in the step: it converges fast).
+_TRIAL_RESTORE_STEPS = 4
 
 
 @njit(cache=True)
@@ -284,7 +299,7 @@ def copy_state_kernel(source, target):
 
 @njit(cache=True)
 def restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m, local_r,
-                       local_p, local_dr, local_dp, world_r, world_o):  # fmt: skip
+                       local_p, local_dr, local_dp, world_r, world_o, steps):  # fmt: skip
     """Put the tip on ``target`` from ``q`` (3n,) when a limit kept PAHF's update off it.
 
     Minimum-norm Newton steps on the tip position over all of ``q`` with the lengths that sit
@@ -299,7 +314,7 @@ def restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m, 
     inverse = np.empty((3, 3))
     free = np.empty(3 * n, dtype=np.bool_)
     chain_kernel(q, local_r, local_p, local_dr, local_dp, world_r, world_o)
-    for _ in range(_RESTORE_STEPS):
+    for _ in range(steps):
         rx = world_o[n, 0] - target[0]
         ry = world_o[n, 1] - target[1]
         rz = world_o[n, 2] - target[2]
@@ -351,10 +366,30 @@ def evaluate_kernel(it, target, length_min, length_max, theta_max, m, vertices, 
     reduced_to_config_kernel(x, config, length_min, length_max, theta_max)
     rotation = np.empty((3, 3))
     origin = np.empty(3)
-    if project_tip_kernel(config, target, length_min, length_max, theta_max, rotation,
-                          origin) > _TIP_OK_MM:  # fmt: skip
-        return False
+    miss = project_tip_kernel(config, target, length_min, length_max, theta_max, rotation, origin)
     config_to_curvature_kernel(config, q)
+    if miss > _TIP_OK_MM:
+        # The last arc was clamped to a limit (it sits there, the step kept it there to first
+        # order): hold it and move the tip back onto Q_k with the other coordinates.
+        if miss > _RESTORE_MISS_MM or not restore_tip_kernel(
+            q,
+            config,
+            target,
+            length_min,
+            length_max,
+            theta_max,
+            m,
+            lr,
+            lp,
+            ldr,
+            ldp,
+            wr,
+            wo,
+            _TRIAL_RESTORE_STEPS,
+        ):
+            return False
+        config_to_reduced_kernel(config, x)
+        config_to_curvature_kernel(config, q)
     chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
     positions_kernel(q, m, wr, wo, samples)
     local_nearest_kernel(samples, vertices, count, hints, dist2, residuals)
@@ -382,7 +417,7 @@ def refine_begin_kernel(it, target, length_min, length_max, theta_max, m, vertic
     if np.sqrt(tip_off) > 1e-6:
         # A limit kept PAHF off Q_k: start from the nearest configuration that reaches it.
         restored = restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m,
-                                      lr, lp, ldr, ldp, wr, wo)  # fmt: skip
+                                      lr, lp, ldr, ldp, wr, wo, _RESTORE_STEPS)  # fmt: skip
         if not restored:
             config_to_curvature_kernel(config, q)
             chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
@@ -406,10 +441,156 @@ def refine_begin_kernel(it, target, length_min, length_max, theta_max, m, vertic
 
 
 @njit(cache=True)
-def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m,
-                            vertices, count, tau_min, tau_frac, state):  # fmt: skip
-    """One damped Newton iteration on the smooth maximum from iterate ``it`` (updated in place;
-    ``trial`` is scratch of the same shape). Returns False when the refine has stopped."""
+def solve_dense_kernel(matrix, rhs, size, out):
+    """Solve ``matrix[:size, :size] @ out[:size] = rhs[:size]`` by Gaussian elimination with
+    partial pivoting (``matrix`` and ``rhs`` are overwritten). Returns False when singular."""
+    for c in range(size):
+        pivot = c
+        for r in range(c + 1, size):
+            if abs(matrix[r, c]) > abs(matrix[pivot, c]):
+                pivot = r
+        if not abs(matrix[pivot, c]) > 1e-300:
+            return False
+        if pivot != c:
+            for j in range(c, size):
+                matrix[c, j], matrix[pivot, j] = matrix[pivot, j], matrix[c, j]
+            rhs[c], rhs[pivot] = rhs[pivot], rhs[c]
+        for r in range(c + 1, size):
+            factor = matrix[r, c] / matrix[c, c]
+            if factor != 0.0:
+                for j in range(c + 1, size):
+                    matrix[r, j] -= factor * matrix[c, j]
+                rhs[r] -= factor * rhs[c]
+    for r in range(size - 1, -1, -1):
+        value = rhs[r]
+        for j in range(r + 1, size):
+            value -= matrix[r, j] * out[j]
+        out[r] = value / matrix[r, r]
+    return True
+
+
+@njit(cache=True)
+def simplex_qp_kernel(quad, lin, count, weights):
+    """Minimise ``0.5 w^T quad w - lin^T w`` over the simplex (w >= 0, sum w = 1), exactly.
+
+    ``quad`` (K, K) symmetric positive semi-definite, ``lin`` (K,); only the first ``count``
+    entries are used. Primal active-set method started at the vertex of the largest ``lin``
+    (a tiny ridge makes the solution unique); ``weights`` (K,) gets the minimiser.
+    """
+    trace = 0.0
+    for j in range(count):
+        trace += quad[j, j]
+    ridge = 1e-12 * trace / max(count, 1) + 1e-300
+    support = np.zeros(count, dtype=np.bool_)
+    index = np.empty(count, dtype=np.int64)
+    kkt = np.empty((count + 1, count + 1))
+    rhs = np.empty(count + 1)
+    solution = np.empty(count + 1)
+    first = 0
+    for j in range(count):
+        weights[j] = 0.0
+        if lin[j] > lin[first]:
+            first = j
+    support[first] = True
+    weights[first] = 1.0
+    for _ in range(4 * count + 8):
+        size = 0
+        for j in range(count):
+            if support[j]:
+                index[size] = j
+                size += 1
+        # Stationarity on the support: quad_SS w_S + nu 1 = lin_S, sum w_S = 1.
+        for a in range(size):
+            for b in range(size):
+                kkt[a, b] = quad[index[a], index[b]]
+            kkt[a, a] += ridge
+            kkt[a, size] = 1.0
+            kkt[size, a] = 1.0
+            rhs[a] = lin[index[a]]
+        kkt[size, size] = 0.0
+        rhs[size] = 1.0
+        if not solve_dense_kernel(kkt, rhs, size + 1, solution):
+            break
+        feasible = True
+        for a in range(size):
+            if solution[a] < 0.0:
+                feasible = False
+        if feasible:
+            for a in range(size):
+                weights[index[a]] = solution[a]
+            nu = solution[size]
+            # The multiplier of w_j >= 0 off the support; a negative one enters the support.
+            entering = -1
+            worst = -1e-12 * (abs(nu) + 1e-300)
+            for j in range(count):
+                if support[j]:
+                    continue
+                multiplier = nu - lin[j]
+                for b in range(size):
+                    multiplier += quad[j, index[b]] * solution[b]
+                if multiplier < worst:
+                    worst = multiplier
+                    entering = j
+            if entering < 0:
+                return
+            support[entering] = True
+            continue
+        # Move towards the support's solution until a weight reaches zero; drop it.
+        alpha = 1.0
+        leaving = -1
+        for a in range(size):
+            j = index[a]
+            if solution[a] < 0.0:
+                ratio = weights[j] / (weights[j] - solution[a])
+                if ratio < alpha:
+                    alpha = ratio
+                    leaving = j
+        for a in range(size):
+            j = index[a]
+            weights[j] += alpha * (solution[a] - weights[j])
+        if leaving >= 0:
+            support[leaving] = False
+            weights[leaving] = 0.0
+
+
+@njit(cache=True)
+def minimax_step_kernel(gradients, values, count, inverse_map, step, weights):
+    """The minimax step ``argmin_s max_j (values_j + gradients_j . s) + 0.5 s^T B s``.
+
+    ``gradients`` (K, p) and ``values`` (K,) (first ``count`` rows used), ``inverse_map``
+    (p, p) = B^-1 (or B^-1 restricted to a subspace). Solved through its dual, a QP on the
+    simplex (:func:`simplex_qp_kernel`): ``s = -B^-1 G^T w``. ``step`` (p,) gets ``s``,
+    ``weights`` (K,) the dual weights (the samples' share of the active set).
+    """
+    p = step.shape[0]
+    mapped = np.empty((count, p))
+    for j in range(count):
+        for a in range(p):
+            value = 0.0
+            for b in range(p):
+                value += inverse_map[a, b] * gradients[j, b]
+            mapped[j, a] = value
+    quad = np.empty((count, count))
+    for i in range(count):
+        for j in range(i, count):
+            value = 0.0
+            for a in range(p):
+                value += gradients[i, a] * mapped[j, a]
+            quad[i, j] = value
+            quad[j, i] = value
+    simplex_qp_kernel(quad, values, count, weights)
+    for a in range(p):
+        value = 0.0
+        for j in range(count):
+            value -= weights[j] * mapped[j, a]
+        step[a] = value
+
+
+@njit(cache=True)
+def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m,
+                             vertices, count, tau_min, tau_frac, state):  # fmt: skip
+    """One damped SQP iteration on the maximum of the sample distances from iterate ``it``
+    (updated in place; ``trial`` is scratch of the same shape). Returns False when stopped."""
     if state[S_DONE] != 0.0:
         return False
     x, config, q, lr, lp, ldr, ldp, wr, _, samples, dist2, residuals, hints = it
@@ -420,7 +601,6 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
     total = samples.shape[0]
     tau = state[S_TAU]
     rows = np.empty((3, nq))
-    # Null-space map of the tip constraint: dq_n = tip_map @ dx.
     sample_jacobian_kernel(q, m, total - 1, lr, lp, ldr, ldp, wr, rows)
     a_mat = np.empty((3, 3))
     b_mat = np.empty((3, nv))
@@ -439,15 +619,27 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
             tip_map[r, j] = -(a_inv[r, 0] * b_mat[0, j] + a_inv[r, 1] * b_mat[1, j]
                               + a_inv[r, 2] * b_mat[2, j])  # fmt: skip
     d = np.sqrt(dist2)
+    top = d.max()
     weights = np.empty(total)
-    f = smooth_max_kernel(d, tau, weights)
+    smooth_max_kernel(d, tau, weights)
     gbar = np.zeros(nv)
     hess = np.zeros((nv, nv))
-    grad = np.empty(nv)
+    grads = np.empty((total, nv))
+    values = np.empty(total)
     reduced = np.empty((3, nv))
     projected = np.empty((3, nv))
+    # Candidates: the local maxima of the distance along the body and their neighbours, among
+    # the samples within a fraction of the maximum (the others cannot overtake it in a step).
+    peak = np.zeros(total, dtype=np.bool_)
     for s in range(total - 1):
-        if d[s] < 1e-9 or weights[s] < _WEIGHT_FLOOR:
+        if d[s] >= _CANDIDATE_FRACTION * top and (s == 0 or d[s] >= d[s - 1]) and d[s] >= d[s + 1]:
+            peak[s] = True
+            if s > 0:
+                peak[s - 1] = True
+            peak[s + 1] = True
+    cand = 0
+    for s in range(total - 1):
+        if d[s] < 1e-9 or not peak[s]:
             continue
         sample_jacobian_kernel(q, m, s, lr, lp, ldr, ldp, wr, rows)
         for r in range(3):
@@ -458,10 +650,12 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
                 reduced[r, j] = value
         ux, uy, uz = residuals[s, 0] / d[s], residuals[s, 1] / d[s], residuals[s, 2] / d[s]
         for j in range(nv):
-            grad[j] = ux * reduced[0, j] + uy * reduced[1, j] + uz * reduced[2, j]
-            gbar[j] += weights[s] * grad[j]
-        # Curvature of the distance: project out the residual and, when the nearest point is
-        # inside an edge (edge orthogonal to the residual), the edge direction.
+            grads[cand, j] = ux * reduced[0, j] + uy * reduced[1, j] + uz * reduced[2, j]
+            gbar[j] += weights[s] * grads[cand, j]
+        values[cand] = d[s]
+        cand += 1
+        if weights[s] < _WEIGHT_FLOOR:
+            continue
         e = hints[s]
         ex = vertices[e + 1, 0] - vertices[e, 0]
         ey = vertices[e + 1, 1] - vertices[e, 1]
@@ -480,29 +674,23 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
             projected[1, j] = reduced[1, j] - uy * cu - ey * ce
             projected[2, j] = reduced[2, j] - uz * cu - ez * ce
         scale = weights[s] / d[s]
-        spread = weights[s] / tau
         for i in range(nv):
             for j in range(i, nv):
-                value = (
+                hess[i, j] += scale * (
                     reduced[0, i] * projected[0, j]
                     + reduced[1, i] * projected[1, j]
                     + reduced[2, i] * projected[2, j]
                 )
-                hess[i, j] += scale * value + spread * grad[i] * grad[j]
-    grad_norm = 0.0
-    for i in range(nv):
-        grad_norm += gbar[i] * gbar[i]
-        for j in range(i, nv):
-            hess[i, j] -= gbar[i] * gbar[j] / tau
-            hess[j, i] = hess[i, j]
-    if grad_norm < 1e-24:
+    if cand == 0:
         state[S_DONE] = 1.0
         return False
+    for i in range(nv):
+        for j in range(i + 1, nv):
+            hess[j, i] = hess[i, j]
     floor = 1e-9
     for j in range(nv):
         floor = max(floor, 1e-9 * hess[j, j])
-    # Active set: a length on its bound whose descent direction points out of the range stays
-    # there (clipping the step instead would stall the iteration against the bound).
+    # Active set: a length on its bound that the descent direction pushes out stays there.
     free = np.empty(nv, dtype=np.int64)
     nf = 0
     for j in range(nv):
@@ -516,12 +704,24 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
     if nf == 0:
         state[S_DONE] = 1.0
         return False
+    gfree = np.empty((cand, nf))
+    for c in range(cand):
+        for a in range(nf):
+            gfree[c, a] = grads[c, free[a]]
+    last_length = config[k]
+    at_min = last_length <= length_min[k] + _LAST_BOUND_SLACK
+    at_max = last_length >= length_max[k] - _LAST_BOUND_SLACK
+    normal = np.empty(nf)
+    for a in range(nf):
+        normal[a] = tip_map[0, free[a]]
     lam = state[S_LAMBDA]
     system = np.empty((nf, nf))
+    inverse = np.empty((nf, nf))
+    unit = np.zeros(nf)
+    column = np.empty(nf)
+    bent = np.empty(nf)
     step = np.empty(nf)
-    descent = np.empty(nf)
-    for a in range(nf):
-        descent[a] = -gbar[free[a]]
+    dual = np.empty(cand)
     accepted = False
     trial_x, trial_config = trial[0], trial[1]
     trial_dist2, trial_hints = trial[10], trial[12]
@@ -529,26 +729,56 @@ def refine_iteration_kernel(it, trial, best_x, target, length_min, length_max, t
         for a in range(nf):
             for b in range(nf):
                 system[a, b] = hess[free[a], free[b]]
-            system[a, a] += lam * (hess[free[a], free[a]] + floor) + floor
-        if not solve_spd_kernel(system, descent, step):
+            # Levenberg-Marquardt in the body's displacement: a bending component moves the
+            # body by about a segment length per rad.
+            system[a, a] += lam * (1.0 if free[a] < k else _BEND_LEVER_MM**2) + floor
+        factored = True
+        for b in range(nf):
+            unit[:] = 0.0
+            unit[b] = 1.0
+            if not solve_spd_kernel(system, unit, column):
+                factored = False
+                break
+            for a in range(nf):
+                inverse[a, b] = column[a]
+        if not factored:
             lam = min(lam * 8.0, _LAMBDA_MAX)
             continue
+        minimax_step_kernel(gfree, values, cand, inverse, step, dual)
+        if at_min or at_max:
+            outward = 0.0
+            for a in range(nf):
+                outward += normal[a] * step[a]
+            if (at_min and outward < 0.0) or (at_max and outward > 0.0):
+                # Hold the last length: B^-1 restricted to dL_n = 0.
+                across = 0.0
+                for a in range(nf):
+                    value = 0.0
+                    for b in range(nf):
+                        value += inverse[a, b] * normal[b]
+                    bent[a] = value
+                    across += normal[a] * value
+                if across > 0.0:
+                    for a in range(nf):
+                        for b in range(nf):
+                            inverse[a, b] -= bent[a] * bent[b] / across
+                    minimax_step_kernel(gfree, values, cand, inverse, step, dual)
         trial_x[:] = x
         for a in range(nf):
             trial_x[free[a]] += step[a]
         trial_config[:] = config
         trial_hints[:] = hints
         state[S_EVALS] += 1.0
-        if evaluate_kernel(trial, target, length_min, length_max, theta_max, m, vertices, count):
-            trial_f = smooth_max_kernel(np.sqrt(trial_dist2), tau, weights)
-            if trial_f < f:
-                accepted = True
-                break
+        if (
+            evaluate_kernel(trial, target, length_min, length_max, theta_max, m, vertices, count)
+            and np.sqrt(trial_dist2.max()) < top
+        ):
+            accepted = True
+            break
         lam = min(lam * 8.0, _LAMBDA_MAX)
     state[S_ITER] += 1.0
     if not accepted:
         state[S_LAMBDA] = lam
-        # Without progress at this tau, sharpen it; stop when the damping is exhausted.
         state[S_TAU] = max(tau * 0.5, tau_min)
         if lam >= _LAMBDA_MAX:
             state[S_DONE] = 1.0
@@ -672,6 +902,29 @@ def refine_setup_kernel(config, previous, target, length_min, length_max, theta_
 
 
 @njit(cache=True)
+def refine_fine_kernel(full, warm_config, warm_hints, best_x, target, length_min, length_max,
+                       theta_max, m, vertices, count, state):  # fmt: skip
+    """Move the best inner iterate into ``full`` (``m`` samples a segment, as the metric) for
+    the fine iterations; returns their scratch iterate and whether they can run.
+
+    On few samples the minimax pushes the maximum between them; the fine iterations, on the
+    metric's own samples, take the last part of the way.
+    """
+    n = full[1].shape[0] // 3
+    trial = make_state_kernel(n, m)
+    full[0][:] = best_x
+    full[1][:] = warm_config
+    full[12][:] = warm_hints
+    if not evaluate_kernel(full, target, length_min, length_max, theta_max, m, vertices, count):
+        return trial, False
+    state[S_BEST] = np.sqrt(full[10].max())
+    best_x[:] = full[0]
+    state[S_DONE] = 0.0
+    state[S_LAMBDA] = _LAMBDA_START
+    return trial, True
+
+
+@njit(cache=True)
 def refine_teardown_kernel(config, target, length_min, length_max, theta_max, m, vertices,
                            count, centers, radii, hints, inner_hints, full, it, warm_config,
                            warm_hints, best_x, ready, joints, frames, state):  # fmt: skip
@@ -696,7 +949,8 @@ def refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
 @njit(cache=True)
 def refine_kernel(config, previous, target, length_min, length_max, theta_max, m, m_inner,
                   vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-                  tau_min, use_previous, growth, joints, frames, state):  # fmt: skip
+                  tau_min, use_previous, growth, fine_iterations, joints, frames,
+                  state):  # fmt: skip
     """Refine the warm start ``config`` (3n,) in place with up to ``iterations`` iterations.
 
     ``vertices[:count]`` is ``Gamma_k`` with chunk spheres ``centers``, ``radii``. ``d_k`` is
@@ -715,10 +969,19 @@ def refine_kernel(config, previous, target, length_min, length_max, theta_max, m
         growth, state)  # fmt: skip
     if ready:
         for _ in range(iterations):
-            if not refine_iteration_kernel(it, trial, best_x, target, length_min, length_max,
-                                           theta_max, m_inner, vertices, count, tau_min,
-                                           tau_frac, state):  # fmt: skip
+            if not minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max,
+                                            theta_max, m_inner, vertices, count, tau_min,
+                                            tau_frac, state):  # fmt: skip
                 break
+        if fine_iterations > 0:
+            fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_x, target,
+                                             length_min, length_max, theta_max, m, vertices,
+                                             count, state)  # fmt: skip
+            for _ in range(fine_iterations if going else 0):
+                if not minimax_iteration_kernel(full, fine, best_x, target, length_min,
+                                                length_max, theta_max, m, vertices, count,
+                                                tau_min, tau_frac, state):  # fmt: skip
+                    break
     return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
                                   vertices, count, centers, radii, hints, inner_hints, full, it,
                                   warm_config, warm_hints, best_x, ready, joints, frames,

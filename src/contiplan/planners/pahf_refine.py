@@ -1,15 +1,16 @@
 """``pahf-refine``: PAHF's update refined towards the per-step optimum of ``d_k``, in real time.
 
 Each step runs PAHF (paper 2.2, with the posture adjustment when a scene is given) and takes its
-configuration as the warm start of a bounded number of compiled damped Newton iterations that
+configuration as the warm start of a bounded number of compiled minimax SQP iterations that
 lower the body's deviation ``d_k`` from ``Gamma_k`` (SPEC 4) with the tip held exactly on
-``Q_k`` (the last segment is always the arc from the other segments' end frame to ``Q_k``) and
-the length and bending limits kept (see :mod:`contiplan.planners._refine_kernels`). The refined
-configuration is kept only if its exact ``d_k`` is lower than the warm start's (and, with a
-scene, if it keeps the clearance); else the step returns the warm start. Where a limit kept
-PAHF's tip off ``Q_k``, the start is first moved onto ``Q_k`` (minimum-norm Newton steps). Besides
-the warm start, the iterations may start from the previous configuration (its last arc refitted
-to ``Q_k``) or from it with one proximal segment lengthened (growth starts), whichever is best.
+``Q_k`` (the last segment is the arc from the other segments' end frame to ``Q_k``) and the
+length and bending limits kept (see :mod:`contiplan.planners._refine_kernels`): first on few
+samples a segment, then a few on the metric's own samples. The refined configuration is kept
+only if its exact ``d_k`` is lower than the warm start's (and, with a scene, if it keeps the
+clearance); else the step returns the warm start. Where a limit kept PAHF's tip off ``Q_k``, the
+start is first moved onto ``Q_k`` (minimum-norm Newton steps). Besides the warm start, the
+iterations may start from the previous configuration (its last arc refitted to ``Q_k``) or
+from it with one proximal segment lengthened (growth starts), whichever is best.
 The next PAHF update starts from whatever the step returned. Details and measurements:
 ``docs/pahf_refine.md``.
 """
@@ -32,7 +33,8 @@ from contiplan.planners._refine_kernels import (
     S_TIP,
     S_WARM,
     STATE_SIZE,
-    refine_iteration_kernel,
+    minimax_iteration_kernel,
+    refine_fine_kernel,
     refine_kernel,
     refine_setup_kernel,
     refine_teardown_kernel,
@@ -44,11 +46,12 @@ from contiplan.planners.options import check_integer, check_nonnegative, check_p
 from contiplan.planners.pahf import DEFAULT_IV, PAHF
 from contiplan.planners.registry import register
 
-DEFAULT_ITERATIONS = 8
+DEFAULT_ITERATIONS = 4
 DEFAULT_INNER_SAMPLES = 10
 DEFAULT_TAU_FRAC = 0.02
 DEFAULT_TAU_MIN_MM = 0.01
-DEFAULT_GROWTH = 2.0
+DEFAULT_GROWTH = 0.0
+DEFAULT_FINE_ITERATIONS = 2
 
 
 _TIMED_KERNEL: Any = None
@@ -84,7 +87,7 @@ def _timed_kernel() -> Any:
     @njit
     def timed(config, previous, target, length_min, length_max, theta_max, m, m_inner,
               vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-              tau_min, use_previous, growth, joints, frames, state, budget_s,
+              tau_min, use_previous, growth, fine_iterations, joints, frames, state, budget_s,
               buffer):  # fmt: skip
         start = now(buffer)
         full, it, trial, warm_config, warm_hints, best_q, ready = refine_setup_kernel(
@@ -100,14 +103,31 @@ def _timed_kernel() -> Any:
             for _ in range(iterations):
                 if mark - start + longest + reserve > budget_s:
                     break
-                going = refine_iteration_kernel(it, trial, best_q, target, length_min,
-                                                length_max, theta_max, m_inner, vertices, count,
-                                                tau_min, tau_frac, state)  # fmt: skip
+                going = minimax_iteration_kernel(it, trial, best_q, target, length_min,
+                                                 length_max, theta_max, m_inner, vertices,
+                                                 count, tau_min, tau_frac, state)  # fmt: skip
                 later = now(buffer)
                 longest = max(longest, later - mark)
                 mark = later
                 if not going:
                     break
+            if fine_iterations > 0 and mark - start + reserve < budget_s:
+                fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_q, target,
+                                                 length_min, length_max, theta_max, m,
+                                                 vertices, count, state)  # fmt: skip
+                # A fine iteration (the metric's samples) costs about twice an inner one.
+                longest *= 2.0
+                for _ in range(fine_iterations if going else 0):
+                    if mark - start + longest + reserve > budget_s:
+                        break
+                    going = minimax_iteration_kernel(full, fine, best_q, target, length_min,
+                                                     length_max, theta_max, m, vertices, count,
+                                                     tau_min, tau_frac, state)  # fmt: skip
+                    later = now(buffer)
+                    longest = max(longest, later - mark)
+                    mark = later
+                    if not going:
+                        break
         return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
                                       vertices, count, centers, radii, hints, inner_hints, full,
                                       it, warm_config, warm_hints, best_q, ready, joints, frames,
@@ -119,27 +139,31 @@ def _timed_kernel() -> Any:
 
 @register
 class PAHFRefine(PAHF):
-    """PAHF followed by a bounded compiled refine of ``d_k`` with the tip on ``Q_k``.
+    """PAHF followed by a bounded compiled minimax refine of ``d_k`` with the tip on ``Q_k``.
 
     Args:
         robot: The robot (2 or more segments are refined; one segment is PAHF alone).
         iv: PAHF's ``[k_L, theta_rot, theta_y]``; default
             :data:`~contiplan.planners.pahf.DEFAULT_IV`.
-        iterations: Most refine iterations a step (>= 0; 0 gives PAHF exactly). Default 8.
+        iterations: Most refine iterations a step on ``inner_samples`` (>= 0; 0 gives PAHF
+            exactly, whatever ``fine_iterations``). Default 4.
         budget_us: Time budget of one whole step (PAHF included), microseconds; iterations stop
             when the next one would not fit. Default None: no time limit, only ``iterations``.
         inner_samples: Backbone samples a segment inside the iterations (>= 3); ``d_k`` itself
             is always checked exactly on 20 a segment, as :mod:`contiplan.metrics` measures it.
             Default 10.
-        tau_frac: Temperature of the smooth maximum as a fraction of the current maximum
-            (> 0). Default 0.02.
+        tau_frac: Temperature of the softmax weights of the samples' curvature in the step,
+            as a fraction of the current maximum (> 0). Default 0.02.
         tau_min: Lowest temperature, mm (> 0). Default 0.01.
         second_start: Also start the iterations from the previous configuration with its last
             arc refitted to ``Q_k``, when its deviation is lower than the warm start's. Default
             True.
         growth_starts: Also start from the previous configuration with one of the first n-1
             segments lengthened by this many times the tip's last step (the last arc
-            refitted), one start a segment; 0 disables them (>= 0). Default 2.0.
+            refitted), one start a segment; 0 disables them (>= 0). Default 0 (off: since the
+            minimax step they no longer lower the error, docs/pahf_refine.md).
+        fine_iterations: Iterations after those, on the metric's 20 samples a segment (the
+            minimax on few samples pushes the maximum between them); >= 0. Default 2.
         scene: Obstacles (:class:`contiplan.obstacles.Scene`): PAHF then applies the posture
             adjustment, and a refined shape is kept only if its body clearance is at least the
             smaller of ``safe_distance`` and the warm start's clearance.
@@ -151,7 +175,7 @@ class PAHFRefine(PAHF):
         warm_deviation_: Exact ``d_k`` of the PAHF warm start at each step since the reset, mm
             (NaN where the time budget left no room for the refine).
         deviation_: Exact ``d_k`` of the returned configuration at each step, mm (NaN likewise).
-        iterations_: Refine iterations run at each step.
+        iterations_: Refine iterations (inner and fine) run at each step.
     """
 
     name = "pahf-refine"
@@ -167,6 +191,7 @@ class PAHFRefine(PAHF):
         tau_min: float = DEFAULT_TAU_MIN_MM,
         second_start: bool = True,
         growth_starts: float = DEFAULT_GROWTH,
+        fine_iterations: int = DEFAULT_FINE_ITERATIONS,
         scene: object = None,
         control_points: int = 20,
         max_adjust_iterations: int = 50,
@@ -181,6 +206,7 @@ class PAHFRefine(PAHF):
             raise PlannerError(f"second_start must be true or false, got {second_start!r}")
         self.second_start = bool(second_start)
         self.growth_starts = check_nonnegative(growth_starts, "growth_starts")
+        self.fine_iterations = check_integer(fine_iterations, "fine_iterations", 0)
         self.samples_per_segment = SAMPLES_PER_SEGMENT
         self._state = np.zeros(STATE_SIZE)
         self._clock = np.zeros(2, dtype=np.int64)
@@ -198,6 +224,7 @@ class PAHFRefine(PAHF):
             "tau_min": self.tau_min,
             "second_start": self.second_start,
             "growth_starts": self.growth_starts,
+            "fine_iterations": self.fine_iterations,
         }
 
     def reset(self, config: np.ndarray | None = None) -> None:
@@ -224,9 +251,8 @@ class PAHFRefine(PAHF):
             config, self.config_, target, robot.length_min, robot.length_max, robot.theta_max,
             self.samples_per_segment, self.inner_samples, track.vertices, track.count,
             track.centers, track.radii, self._hints, self._inner_hints, self.iterations,
-            self.tau_frac, self.tau_min, self.second_start, self.growth_starts, self._joints,
-            self._frames,
-            self._state,
+            self.tau_frac, self.tau_min, self.second_start, self.growth_starts,
+            self.fine_iterations, self._joints, self._frames, self._state,
         )  # fmt: skip
         if self._timed is None:
             deviation = refine_kernel(*args)
