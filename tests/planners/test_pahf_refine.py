@@ -16,10 +16,10 @@ from contiplan.obstacles.scene import Scene, Sphere
 from contiplan.paths.path import Path
 from contiplan.planners._refine_kernels import (
     chain_kernel,
+    inverse_spd_kernel,
     make_state,
     positions_kernel,
     sample_jacobian_kernel,
-    solve_spd_kernel,
 )
 from contiplan.planners._refine_track import (
     GrowingTrack,
@@ -309,16 +309,15 @@ def test_samples_and_jacobian_match_the_curvature_module():
             np.testing.assert_allclose(rows, jacobian[s], atol=1e-9)
 
 
-def test_small_spd_solver():
-    """The Cholesky solver agrees with numpy and rejects an indefinite matrix."""
+def test_small_spd_inverse():
+    """The Cholesky inverse agrees with numpy and rejects an indefinite matrix."""
     rng = np.random.default_rng(7)
     a = rng.normal(size=(6, 6))
     matrix = a @ a.T + 0.1 * np.eye(6)
-    rhs = rng.normal(size=6)
-    out = np.empty(6)
-    assert solve_spd_kernel(matrix, rhs, out)
-    np.testing.assert_allclose(out, np.linalg.solve(matrix, rhs), rtol=1e-10)
-    assert not solve_spd_kernel(-matrix, rhs, out)
+    out = np.empty((6, 6))
+    assert inverse_spd_kernel(matrix, out)
+    np.testing.assert_allclose(out, np.linalg.inv(matrix), rtol=1e-10)
+    assert not inverse_spd_kernel(-matrix, out)
 
 
 def test_deviations_of_a_run_use_the_metric_track(sim3):

@@ -37,7 +37,7 @@ from numba import njit
 from contiplan.kinematics.curvature import bend_functions_sin_cos_kernel, chain_kernel
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
-from contiplan.planners.objective import project_tip_kernel
+from contiplan.planners.objective import BEND_LEVER_MM, project_tip_kernel
 
 # Indices of the per-step scalars in the ``state`` array shared by the kernels.
 S_LAMBDA, S_TAU, S_IMPROVED, S_BEST, S_WARM, S_ITER, S_DONE, S_FINAL, S_EVALS = range(9)
@@ -47,7 +47,7 @@ STATE_SIZE = 11
 _TIP_OK_MM = 1e-9
 _LAMBDA_START, _LAMBDA_MIN, _LAMBDA_MAX = 1e-1, 1e-7, 1e8
 _ATTEMPTS = 4
-# Samples whose softmax weight is below this do not enter the gradient or the Hessian.
+# Candidate samples whose softmax weight is below this do not enter the curvature ``B``.
 _WEIGHT_FLOOR = 1e-6
 # A length this close to a bound (mm) sits on it.
 _BOUND_SLACK = 1e-9
@@ -55,7 +55,6 @@ _BOUND_SLACK = 1e-9
 _LAST_BOUND_SLACK = 1e-6
 # Samples at least this fraction of the maximum distance enter the minimax step.
 _CANDIDATE_FRACTION = 0.5
-_BEND_LEVER_MM = 50.0
 # Newton steps of the tip restoration after PAHF's update missed Q_k.
 _RESTORE_STEPS = 12
 # A trial whose last arc misses Q_k by more than this (mm) after the clamp to its limits is
@@ -66,13 +65,14 @@ _TRIAL_RESTORE_STEPS = 4
 
 
 @njit(cache=True)
-def solve_spd_kernel(matrix, rhs, out):
-    """Solve ``matrix @ out = rhs`` for a small symmetric positive definite ``matrix`` (k, k).
+def inverse_spd_kernel(matrix, out):
+    """Inverse of a small symmetric positive definite ``matrix`` (k, k) into ``out`` (k, k).
 
-    Cholesky in place on a copy (LAPACK's call overhead dominates at this size). Returns False
-    when the matrix is not positive definite.
+    One Cholesky factorisation, then a forward and a back substitution per column (LAPACK's
+    call overhead dominates at this size). Returns False when the matrix is not positive
+    definite.
     """
-    k = rhs.shape[0]
+    k = matrix.shape[0]
     low = np.empty((k, k))
     for i in range(k):
         for j in range(i + 1):
@@ -85,16 +85,20 @@ def solve_spd_kernel(matrix, rhs, out):
                 low[i, i] = np.sqrt(value)
             else:
                 low[i, j] = value / low[j, j]
-    for i in range(k):
-        value = rhs[i]
-        for p in range(i):
-            value -= low[i, p] * out[p]
-        out[i] = value / low[i, i]
-    for i in range(k - 1, -1, -1):
-        value = out[i]
-        for p in range(i + 1, k):
-            value -= low[p, i] * out[p]
-        out[i] = value / low[i, i]
+    column = np.empty(k)
+    for c in range(k):
+        for i in range(k):
+            value = 1.0 if i == c else 0.0
+            for p in range(i):
+                value -= low[i, p] * column[p]
+            column[i] = value / low[i, i]
+        for i in range(k - 1, -1, -1):
+            value = column[i]
+            for p in range(i + 1, k):
+                value -= low[p, i] * column[p]
+            column[i] = value / low[i, i]
+        for i in range(k):
+            out[i, c] = column[i]
     return True
 
 
@@ -717,8 +721,6 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
     lam = state[S_LAMBDA]
     system = np.empty((nf, nf))
     inverse = np.empty((nf, nf))
-    unit = np.zeros(nf)
-    column = np.empty(nf)
     bent = np.empty(nf)
     step = np.empty(nf)
     dual = np.empty(cand)
@@ -729,19 +731,9 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
         for a in range(nf):
             for b in range(nf):
                 system[a, b] = hess[free[a], free[b]]
-            # Levenberg-Marquardt in the body's displacement: a bending component moves the
-            # body by about a segment length per rad.
-            system[a, a] += lam * (1.0 if free[a] < k else _BEND_LEVER_MM**2) + floor
-        factored = True
-        for b in range(nf):
-            unit[:] = 0.0
-            unit[b] = 1.0
-            if not solve_spd_kernel(system, unit, column):
-                factored = False
-                break
-            for a in range(nf):
-                inverse[a, b] = column[a]
-        if not factored:
+            # Levenberg-Marquardt in the body's displacement.
+            system[a, a] += lam * (1.0 if free[a] < k else BEND_LEVER_MM**2) + floor
+        if not inverse_spd_kernel(system, inverse):
             lam = min(lam * 8.0, _LAMBDA_MAX)
             continue
         minimax_step_kernel(gfree, values, cand, inverse, step, dual)
@@ -951,12 +943,13 @@ def refine_kernel(config, previous, target, length_min, length_max, theta_max, m
                   vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
                   tau_min, use_previous, growth, fine_iterations, joints, frames,
                   state):  # fmt: skip
-    """Refine the warm start ``config`` (3n,) in place with up to ``iterations`` iterations.
+    """Refine the warm start ``config`` (3n,) in place with up to ``iterations`` iterations,
+    then up to ``fine_iterations`` on the metric's samples.
 
     ``vertices[:count]`` is ``Gamma_k`` with chunk spheres ``centers``, ``radii``. ``d_k`` is
     measured exactly on ``m`` samples a segment (``hints`` (n (m-1),): their nearest edges, kept
-    across steps); the iterations use ``m_inner`` samples a segment (``inner_hints``
-    (n (m_inner-1),)). ``joints`` (n+1, 3) and ``frames`` (n+1, 3, 3) get the result's forward
+    across steps); the first iterations use ``m_inner`` samples a segment (``inner_hints``
+    (n (m_inner-1),)), the fine ones ``m`` (:func:`refine_fine_kernel`). ``joints`` (n+1, 3) and ``frames`` (n+1, 3, 3) get the result's forward
     kinematics, ``state`` (:data:`STATE_SIZE`,) the per-step scalars (``state[S_TIP]``: tip
     error, mm). ``use_previous`` adds the previous configuration ``previous`` (3n,) with its
     last arc refitted as a start; ``growth`` > 0 adds the growth starts of

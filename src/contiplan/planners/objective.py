@@ -53,6 +53,10 @@ def nearest_residuals_kernel(samples, vertices, count, dist2, residuals):
 
 CHUNK_EDGES = 8
 
+# A bending component (theta cos phi or theta sin phi, rad) moves the body about a segment
+# length per rad: the optimisers weigh it as mm of displacement at this lever arm.
+BEND_LEVER_MM = 50.0
+
 
 @njit(cache=True)
 def polyline_chunks_kernel(vertices, count, chunk, centers, radii):

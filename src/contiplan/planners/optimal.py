@@ -42,6 +42,7 @@ from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
 from contiplan.planners.base import Planner, StepResult
 from contiplan.planners.objective import (
+    BEND_LEVER_MM,
     CHUNK_EDGES,
     StepReference,
     initial_backbone,
@@ -59,10 +60,6 @@ DEFAULT_MAX_ITERATIONS = 100
 # the tip constraint. Lengths in mm, bending components in rad.
 _PERTURB_LENGTH_MM = 3.0
 _PERTURB_BEND_RAD = 0.08
-
-# SLSQP works on scaled variables: a bending component in rad moves the body about a segment
-# length per rad, so it is scaled to mm of displacement at this lever arm.
-_BEND_SCALE_MM = 50.0
 
 # An extra constraint counts as met down to this value (its own units, e.g. mm or mm^2).
 _CONSTRAINT_SLACK = 1e-6
@@ -91,7 +88,8 @@ class _StepProblem:
         self.m = planner.samples_per_segment
         self.reference = reference
         self.target = target
-        self.scale = np.concatenate([np.ones(n), np.full(2 * n, 1.0 / _BEND_SCALE_MM)])
+        # SLSQP works on scaled variables: bending components as mm of body displacement.
+        self.scale = np.concatenate([np.ones(n), np.full(2 * n, 1.0 / BEND_LEVER_MM)])
         samples = n * (self.m - 1)
         self.samples = np.empty((samples, 3))
         self.jacobian = np.empty((samples, 3, 3 * n))

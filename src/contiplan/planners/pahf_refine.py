@@ -85,6 +85,25 @@ def _timed_kernel() -> Any:
         return buffer[0] + 1e-9 * buffer[1]
 
     @njit
+    def iterate(current, scratch, best_q, target, length_min, length_max, theta_max, m,
+                vertices, count, tau_min, tau_frac, state, limit, start, mark, longest, reserve,
+                budget_s, buffer):  # fmt: skip
+        # Up to ``limit`` iterations, each only if one as long as the longest so far still fits;
+        # returns the clock after the last one and the longest.
+        for _ in range(limit):
+            if mark - start + longest + reserve > budget_s:
+                break
+            going = minimax_iteration_kernel(current, scratch, best_q, target, length_min,
+                                             length_max, theta_max, m, vertices, count, tau_min,
+                                             tau_frac, state)  # fmt: skip
+            later = now(buffer)
+            longest = max(longest, later - mark)
+            mark = later
+            if not going:
+                break
+        return mark, longest
+
+    @njit
     def timed(config, previous, target, length_min, length_max, theta_max, m, m_inner,
               vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
               tau_min, use_previous, growth, fine_iterations, joints, frames, state, budget_s,
@@ -94,40 +113,23 @@ def _timed_kernel() -> Any:
             config, previous, target, length_min, length_max, theta_max, m, m_inner, vertices,
             count, centers, radii, hints, inner_hints, iterations, tau_frac, tau_min,
             use_previous, growth, state)  # fmt: skip
-        # The exact check at the end costs about what the set-up did: keep that in reserve, and
-        # start an iteration only if one as long as the longest so far still fits.
+        # The exact check at the end costs about what the set-up did: keep that in reserve.
         mark = now(buffer)
         reserve = mark - start
-        longest = 0.0
         if ready:
-            for _ in range(iterations):
-                if mark - start + longest + reserve > budget_s:
-                    break
-                going = minimax_iteration_kernel(it, trial, best_q, target, length_min,
-                                                 length_max, theta_max, m_inner, vertices,
-                                                 count, tau_min, tau_frac, state)  # fmt: skip
-                later = now(buffer)
-                longest = max(longest, later - mark)
-                mark = later
-                if not going:
-                    break
+            mark, longest = iterate(it, trial, best_q, target, length_min, length_max, theta_max,
+                                    m_inner, vertices, count, tau_min, tau_frac, state,
+                                    iterations, start, mark, 0.0, reserve, budget_s,
+                                    buffer)  # fmt: skip
             if fine_iterations > 0 and mark - start + reserve < budget_s:
                 fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_q, target,
                                                  length_min, length_max, theta_max, m,
                                                  vertices, count, state)  # fmt: skip
                 # A fine iteration (the metric's samples) costs about twice an inner one.
-                longest *= 2.0
-                for _ in range(fine_iterations if going else 0):
-                    if mark - start + longest + reserve > budget_s:
-                        break
-                    going = minimax_iteration_kernel(full, fine, best_q, target, length_min,
-                                                     length_max, theta_max, m, vertices, count,
-                                                     tau_min, tau_frac, state)  # fmt: skip
-                    later = now(buffer)
-                    longest = max(longest, later - mark)
-                    mark = later
-                    if not going:
-                        break
+                iterate(full, fine, best_q, target, length_min, length_max, theta_max, m,
+                        vertices, count, tau_min, tau_frac, state,
+                        fine_iterations if going else 0, start, mark, 2.0 * longest, reserve,
+                        budget_s, buffer)  # fmt: skip
         return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
                                       vertices, count, centers, radii, hints, inner_hints, full,
                                       it, warm_config, warm_hints, best_q, ready, joints, frames,
