@@ -949,11 +949,12 @@ def refine_kernel(config, previous, target, length_min, length_max, theta_max, m
     ``vertices[:count]`` is ``Gamma_k`` with chunk spheres ``centers``, ``radii``. ``d_k`` is
     measured exactly on ``m`` samples a segment (``hints`` (n (m-1),): their nearest edges, kept
     across steps); the first iterations use ``m_inner`` samples a segment (``inner_hints``
-    (n (m_inner-1),)), the fine ones ``m`` (:func:`refine_fine_kernel`). ``joints`` (n+1, 3) and ``frames`` (n+1, 3, 3) get the result's forward
-    kinematics, ``state`` (:data:`STATE_SIZE`,) the per-step scalars (``state[S_TIP]``: tip
-    error, mm). ``use_previous`` adds the previous configuration ``previous`` (3n,) with its
-    last arc refitted as a start; ``growth`` > 0 adds the growth starts of
-    :func:`refine_setup_kernel`. Returns the exact ``d_k`` (mm) of the result, never above the
+    (n (m_inner-1),)), the fine ones ``m`` (:func:`refine_fine_kernel`). ``joints`` (n+1, 3)
+    and ``frames`` (n+1, 3, 3) get the result's forward kinematics, ``state``
+    (:data:`STATE_SIZE`,) the per-step scalars (``state[S_TIP]``: tip error, mm).
+    ``use_previous`` adds the previous configuration ``previous`` (3n,) with its last arc
+    refitted as a start; ``growth`` > 0 adds the growth starts of :func:`refine_setup_kernel`.
+    Returns the exact ``d_k`` (mm) of the result, never above the
     warm start's.
     """
     full, it, trial, warm_config, warm_hints, best_x, ready = refine_setup_kernel(
