@@ -206,6 +206,20 @@ def test_time_budget_bounds_the_iterations(sim3):
     np.testing.assert_array_equal(tiny.configs, PAHF(sim3).track(path).configs)
 
 
+def test_time_budget_used_up_by_pahf_still_reaches_every_point(sim3):
+    """Where a limit keeps PAHF's tip off a point and no time is left for an iteration, the tip
+    is still put on the point: PAHF stops on this random-set path, the budgeted run does not."""
+    from contiplan.learning.sampling import EVALUATION_STREAM, sample_paths
+
+    path = Path.from_pcc(sim3, sample_paths(sim3, 0, np.arange(7), EVALUATION_STREAM)[6], 2.0)
+    assert not PAHF(sim3).track(path).completed
+    planner = PAHFRefine(sim3, budget_us=1e-3)
+    result = planner.track(path)
+    assert result.completed, result.status
+    assert result.tip_error_mm.max() < 1e-6
+    assert max(planner.iterations_) == 0
+
+
 def obstacle_beside(path: Path, k: int, gap_mm: float) -> Scene:
     """A 3 mm ball whose surface is ``gap_mm`` from ``Q_k``, off the track's tangent there."""
     tangent = path.points[k + 1] - path.points[k - 1]

@@ -150,7 +150,9 @@ class PAHFRefine(PAHF):
         iterations: Most refine iterations a step on ``inner_samples`` (>= 0; 0 gives PAHF
             exactly, whatever ``fine_iterations``). Default 4.
         budget_us: Time budget of one whole step (PAHF included), microseconds; iterations stop
-            when the next one would not fit. Default None: no time limit, only ``iterations``.
+            when the next one would not fit (a step whose PAHF update alone used it up is
+            PAHF's, its tip moved back onto ``Q_k`` if a limit kept it off). Default None: no
+            time limit, only ``iterations``.
         inner_samples: Backbone samples a segment inside the iterations (>= 3); ``d_k`` itself
             is always checked exactly on 20 a segment, as :mod:`contiplan.metrics` measures it.
             Default 10.
@@ -260,13 +262,18 @@ class PAHFRefine(PAHF):
             deviation = refine_kernel(*args)
         else:
             left_s = 1e-6 * self.budget_us - (time.perf_counter() - start)
-            if left_s <= 0.0:
+            if left_s > 0.0:
+                deviation = self._timed(*args, left_s, self._clock)
+            elif warm.tip_error_mm <= self.tip_tolerance_mm:
                 # PAHF alone used the budget up.
                 self.warm_deviation_.append(math.nan)
                 self.deviation_.append(math.nan)
                 self.iterations_.append(0)
                 return warm
-            deviation = self._timed(*args, left_s, self._clock)
+            else:
+                # PAHF used the budget up and a limit kept its tip off Q_k: put the tip back on
+                # it without iterations, else one slow step would end the run.
+                deviation = refine_kernel(*args[:14], 0, *args[15:])
         state = self._state
         tip_error = float(state[S_TIP])
         if self.scene is not None and not self._keeps_clearance(config, warm.config):
