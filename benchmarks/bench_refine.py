@@ -6,9 +6,11 @@ p99 <= 300 us. Prints three Markdown tables and writes the trade-off figure (ite
 time budget per step against the error ratio) to ``docs/img/pahf_refine_tradeoff.png``.
 
 The random set: :func:`contiplan.learning.sampling.sample_paths` on sim3, seed 0, the
-evaluation stream, paths 0..49 (ranges in that module), step 2 mm. ``optimal`` runs once per
-path (default options: 4 starts, seed 0) and its errors are the yardstick. PSO (20 ms a step)
-runs on Paths 1-3 only, to keep this script near two minutes.
+evaluation stream, paths 0..49 (ranges in that module), step 2 mm. A second set, paths
+50..99 of the same stream, was not used in choosing the defaults: it shows how far the
+figures of the first carry over. ``optimal`` runs once per path (default options: 4 starts,
+seed 0) and its errors are the yardstick. PSO (20 ms a step) runs on Paths 1-3 only, to keep
+this script near three minutes.
 
     .venv/bin/python benchmarks/bench_refine.py
 """
@@ -35,8 +37,9 @@ STEP_MM = 2.0
 GOAL_RATIO = 1.25
 BASELINES = ("pahf", "fabrik", "crrik", "jacobian")
 SLOW_BASELINES = ("pso",)  # Paths 1-3 only
-ITERATIONS = (0, 1, 2, 4, 8)
-BUDGETS_US = (25.0, 50.0, 75.0, 100.0, 150.0)
+HELD_OUT = (50, 100)  # paths of the second random set
+ITERATIONS = (0, 1, 2, 3, 4, 6)
+BUDGETS_US = (50.0, 75.0, 100.0, 150.0, 200.0)
 FIGURE = FilePath(__file__).resolve().parents[1] / "docs" / "img" / "pahf_refine_tradeoff.png"
 
 
@@ -83,14 +86,14 @@ def tradeoff_figure(curves: dict[str, list[dict]], out: FilePath) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=False)
     for ax, key, title in zip(axes, ("paths13", "random"), ("Paths 1-3", "random set (50)"),
                               strict=True):  # fmt: skip
-        for label, style in (("iterations", "o-"), ("budget", "s--")):
+        for label, style in (("iterations", "o-"), ("budget", "s--"), ("no explore", "x")):
             rows = [row for row in curves[key] if row["kind"] == label]
             x = [row["median_step_us"] for row in rows]
             ax.plot(x, [row["mean_ratio"] for row in rows], style, label=f"mean, by {label}")
             ax.plot(x, [row["worst_ratio"] for row in rows], style, alpha=0.4,
                     label=f"worst, by {label}")  # fmt: skip
             for row, xi in zip(rows, x, strict=True):
-                ax.annotate(row["setting"], (xi, row["mean_ratio"]), fontsize=7,
+                ax.annotate(row["setting"] or label, (xi, row["mean_ratio"]), fontsize=7,
                             textcoords="offset points", xytext=(3, 3))  # fmt: skip
         ax.axhline(GOAL_RATIO, color="k", lw=0.8, ls=":", label="goal 1.25x")
         ax.axvline(100.0, color="r", lw=0.8, ls=":", label="100 us")
@@ -118,7 +121,9 @@ def main() -> int:
     named.pop("Path4")
     params = sample_paths(robot, SEED, np.arange(RANDOM_PATHS), EVALUATION_STREAM)
     random_paths = [Path.from_pcc(robot, p, STEP_MM) for p in params]
-    sets = {"paths13": list(named.values()), "random": random_paths}
+    params = sample_paths(robot, SEED, np.arange(*HELD_OUT), EVALUATION_STREAM)
+    held_out = [Path.from_pcc(robot, p, STEP_MM) for p in params]
+    sets = {"paths13": list(named.values()), "random": random_paths, "held_out": held_out}
 
     # The yardstick, once per path.
     optimum = {}
@@ -152,14 +157,23 @@ def main() -> int:
         stats, _ = evaluate(name, robot, sets["random"], optimum["random"][0])
         random_rows.append({"planner": name, **stats})
 
-    # Table 3: the trade-off, by iteration count and by time budget.
+    # Table 3: the second random set, pahf-refine with and without the explore start.
+    held_rows = []
+    for label, options in (("pahf-refine", {}), ("without explore", {"explore_fraction": 0.0})):
+        stats, _ = evaluate("pahf-refine", robot, sets["held_out"], optimum["held_out"][0],
+                            **options)  # fmt: skip
+        held_rows.append({"planner": label, **stats})
+
+    # Table 4: the trade-off, by iteration count and by time budget (other options default).
     curves: dict[str, list[dict]] = {"paths13": [], "random": []}
     settings = [("iterations", str(k), {"iterations": k}) for k in ITERATIONS]
-    settings += [("budget", f"{b:g} us", {"iterations": 64, "budget_us": b}) for b in BUDGETS_US]
+    settings += [("budget", f"{b:g} us", {"budget_us": b}) for b in BUDGETS_US]
+    settings.append(("no explore", "", {"explore_fraction": 0.0}))
     trade_rows = []
     for kind, label, options in settings:
-        row = {"setting": f"{kind} {label}"}
-        for key, paths in sets.items():
+        row = {"setting": f"{kind} {label}".strip()}
+        for key in curves:
+            paths = sets[key]
             stats, _ = evaluate("pahf-refine", robot, paths, optimum[key][0], **options)
             curves[key].append({"kind": kind, "setting": label, **stats})
             row[f"{key}_mean"] = stats["mean_ratio"]
@@ -182,7 +196,10 @@ def main() -> int:
     print(markdown_table(rows))
     print(f"Random set: {RANDOM_PATHS} two-segment paths (seed {SEED}, evaluation stream):\n")
     print(markdown_table(random_rows))
-    print("Trade-off of pahf-refine (ratios to optimal; 'budget' runs up to 64 iterations):\n")
+    print(f"Second random set, paths {HELD_OUT[0]}..{HELD_OUT[1] - 1} (not used to choose the "
+          "defaults):\n")  # fmt: skip
+    print(markdown_table(held_rows))
+    print("Trade-off of pahf-refine (ratios to optimal; other options at their defaults):\n")
     print(markdown_table(trade_rows))
     print(figure_note)
     print(f"total {time.perf_counter() - start:.1f} s")

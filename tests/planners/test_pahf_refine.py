@@ -193,13 +193,74 @@ def test_two_and_five_segments(robot_name, proto2):
     assert result.error_mm < PAHF(robot).track(path).error_mm
 
 
+def test_explore_start_leaves_a_worse_basin(sim3):
+    """Path2 near its end: the iterations alone stay in a basin of d_k that the optimum has left
+    (it moved length from segment 3 to segment 2); some explore move of the previous shape
+    lowers the step's d_k by more than 5 %, and none raises it above PAHF's warm start."""
+    import copy
+
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path2"])
+    k = 48
+    local = PAHFRefine(sim3, explore_fraction=0.0)
+    local.reset()
+    for point in path.points[:k]:
+        local.step(point)
+    track = path.points[: k + 1]
+
+    def deviation_after_step(planner):
+        config = planner.step(path.points[k]).config
+        return step_deviation(config, local.initial_config_, track)
+
+    alone = deviation_after_step(copy.deepcopy(local))
+    explored = []
+    for move in range(12):  # the 6 directions of a 3-segment robot at 1x and 2x the fraction
+        planner = copy.deepcopy(local)
+        planner.explore_fraction = 0.25
+        planner._explore_next = move
+        explored.append(deviation_after_step(planner))
+        assert planner.deviation_[-1] <= planner.warm_deviation_[-1]
+    assert min(explored) < 0.95 * alone
+
+
+def test_explore_moves():
+    """Each direction moves one length by the fraction of its range, or trades between two
+    lengths keeping their sum; the directions are all different and there are 2k + k(k-1)."""
+    from contiplan.planners._refine_kernels import explore_direction_count, explore_move_kernel
+
+    length_min = np.array([40.0, 50.0, 60.0, 45.0, 30.0])
+    length_max = np.array([80.0, 110.0, 90.0, 85.0, 70.0])
+    for n in (2, 3, 5):
+        k = n - 1
+        count = explore_direction_count(n)
+        assert count == 2 * k + k * (k - 1)
+        start = np.concatenate([np.full(k, 60.0), np.zeros(2 * k)])
+        moves = []
+        for direction in range(count):
+            x = start.copy()
+            explore_move_kernel(x, direction, 0.25, length_min[:n], length_max[:n])
+            delta = x - start
+            assert np.all(delta[k:] == 0.0)  # bending is left alone
+            changed = np.flatnonzero(delta[:k])
+            if direction < 2 * k:
+                (i,) = changed
+                assert abs(delta[i]) == pytest.approx(0.25 * (length_max[i] - length_min[i]))
+            else:
+                i, j = changed
+                assert delta[i] == pytest.approx(-delta[j])
+                smaller = min(length_max[i] - length_min[i], length_max[j] - length_min[j])
+                assert abs(delta[i]) == pytest.approx(0.25 * smaller)
+            moves.append(tuple(delta[:k]))
+        assert len(set(moves)) == count
+
+
 def test_time_budget_bounds_the_iterations(sim3):
-    """With a time budget the steps still meet the contract and run at most ``iterations``."""
+    """With a time budget the steps still meet the contract and run at most the iterations
+    asked for (main, explore and fine)."""
     path = Path.from_pcc(sim3, SIM3_PATHS["Path1"])
     planner = PAHFRefine(sim3, iterations=6, budget_us=1e5)
     result = planner.track(path)
     assert result.completed and result.tip_error_mm.max() < 1e-6
-    assert max(planner.iterations_) <= 6 + planner.fine_iterations
+    assert max(planner.iterations_) <= 6 + planner.explore_iterations + planner.fine_iterations
     assert np.all(np.array(planner.deviation_) <= np.array(planner.warm_deviation_))
     # A budget too small for any iteration leaves PAHF's answer.
     tiny = PAHFRefine(sim3, budget_us=1e-3).track(path)
@@ -268,6 +329,9 @@ def test_registered_and_options_checked(sim3):
         ({"second_start": "yes"}, "second_start"),
         ({"growth_starts": -1.0}, "growth_starts"),
         ({"growth_starts": float("inf")}, "growth_starts"),
+        ({"explore_fraction": -0.1}, "explore_fraction"),
+        ({"explore_iterations": 1.5}, "explore_iterations"),
+        ({"explore_starts": -1}, "explore_starts"),
     ]:
         with pytest.raises(PlannerError, match=word):
             PAHFRefine(sim3, **options)

@@ -125,23 +125,30 @@ def chain_kernel(q, local_r, local_p, local_dr, local_dp, world_r, world_o):
     (n+1, 3) (the frame at the base of each segment, then the tip frame).
     """
     n = q.shape[0] // 3
-    for i in range(n):
-        segment_curvature_kernel(q[i], q[n + i], q[2 * n + i], local_r[i], local_p[i],
-                                 local_dr[i], local_dp[i])  # fmt: skip
     world_r[0, :, :] = 0.0
     world_o[0, :] = 0.0
     for k in range(3):
         world_r[0, k, k] = 1.0
     for i in range(n):
-        for r in range(3):
-            acc = world_o[i, r]
-            for c in range(3):
-                acc += world_r[i, r, c] * local_p[i, c]
-                value = 0.0
-                for k in range(3):
-                    value += world_r[i, r, k] * local_r[i, k, c]
-                world_r[i + 1, r, c] = value
-            world_o[i + 1, r] = acc
+        chain_segment_kernel(q, i, local_r, local_p, local_dr, local_dp, world_r, world_o)
+
+
+@njit(cache=True, inline="always")
+def chain_segment_kernel(q, i, local_r, local_p, local_dr, local_dp, world_r, world_o):
+    """Segment ``i`` of :func:`chain_kernel`: its transform and partials, and the world frame at
+    its end from the one at its base (``world_r[i]``, ``world_o[i]``, already set)."""
+    n = q.shape[0] // 3
+    segment_curvature_kernel(q[i], q[n + i], q[2 * n + i], local_r[i], local_p[i], local_dr[i],
+                             local_dp[i])  # fmt: skip
+    for r in range(3):
+        acc = world_o[i, r]
+        for c in range(3):
+            acc += world_r[i, r, c] * local_p[i, c]
+            value = 0.0
+            for k in range(3):
+                value += world_r[i, r, k] * local_r[i, k, c]
+            world_r[i + 1, r, c] = value
+        world_o[i + 1, r] = acc
 
 
 @njit(cache=True)

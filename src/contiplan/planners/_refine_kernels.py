@@ -3,8 +3,8 @@
 Variables: the curvature coordinates (:mod:`contiplan.kinematics.curvature`) of the first n-1
 segments, ``x = [L_1..L_{n-1}, kx_1..kx_{n-1}, ky_1..ky_{n-1}]`` (smooth through straight
 segments). The last segment is always the arc from their end frame to ``Q_k``
-(:func:`~contiplan.planners.objective.project_tip_kernel`), so the tip is on ``Q_k`` by
-construction. Linearised, that arc is
+(:func:`~contiplan.kinematics.arcfit.fit_arc_kernel`, in :func:`evaluate_kernel`), so the tip
+is on ``Q_k`` by construction. Linearised, that arc is
 ``dq_n = -A^-1 B dx`` (``A``, ``B``: the tip Jacobian's columns of the last segment and of
 ``x``), so a sample's reduced Jacobian ``J_x - J_n A^-1 B`` is the body's motion in the null
 space of the tip Jacobian.
@@ -22,6 +22,13 @@ step pushes out is held; the last segment's length on a bound is held to first o
 (``B^-1`` restricted to ``dL_n = 0``) and, if the refitted arc still crosses it, clamped there
 and the tip moved back onto ``Q_k`` by Newton steps on the other coordinates.
 
+Starts (:func:`refine_setup_kernel`, :func:`explore_setup_kernel`): the iterations stay in the
+basin of ``d_k`` they start in, and the per-step optimum sometimes moves to another one (length
+passed from one segment to another, tens of mm within a few steps). Besides PAHF's update and
+the previous shape, each step tries one explore start, the previous shape with its lengths
+moved along one of a cycle of directions; it gets its own iterations and replaces the main
+iterate if it ends lower.
+
 Speed: only the candidates and the tip need a Jacobian, so Jacobian rows are computed per
 sample on demand from the segment frames; sample positions use a sin/cos recurrence along each
 segment; distances come from a local nearest-edge search
@@ -34,18 +41,27 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from contiplan.kinematics.curvature import bend_functions_sin_cos_kernel, chain_kernel
+from contiplan.kinematics.arcfit import fit_arc_kernel
+from contiplan.kinematics.curvature import (
+    bend_functions_sin_cos_kernel,
+    chain_kernel,
+    chain_segment_kernel,
+)
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
-from contiplan.planners.objective import BEND_LEVER_MM, project_tip_kernel
+from contiplan.planners.objective import BEND_LEVER_MM
 
 # Indices of the per-step scalars in the ``state`` array shared by the kernels.
 S_LAMBDA, S_TAU, S_IMPROVED, S_BEST, S_WARM, S_ITER, S_DONE, S_FINAL, S_EVALS = range(9)
-S_TIP, S_RESTORED = 9, 10
-STATE_SIZE = 11
+S_TIP, S_RESTORED, S_EXPLORED, S_FULL, S_ELAPSED = 9, 10, 11, 12, 13
+STATE_SIZE = 14
+
+# What :func:`minimax_iteration_kernel` did: stopped (no further iteration can help), rejected
+# its step (the iterate is unchanged) or accepted it (the scratch iterate holds the new one).
+STOPPED, REJECTED, ACCEPTED = 0, 1, 2
 
 _TIP_OK_MM = 1e-9
-_LAMBDA_START, _LAMBDA_MIN, _LAMBDA_MAX = 1e-1, 1e-7, 1e8
+_LAMBDA_START, _LAMBDA_MIN, _LAMBDA_MAX = 0.01, 1e-7, 1e8
 _ATTEMPTS = 4
 # Candidate samples whose softmax weight is below this do not enter the curvature ``B``.
 _WEIGHT_FLOOR = 1e-6
@@ -62,6 +78,9 @@ _RESTORE_STEPS = 12
 _RESTORE_MISS_MM = 1.0
 # Newton steps of that restoration (the miss is of second order in the step: it converges fast).
 _TRIAL_RESTORE_STEPS = 4
+# An explore start whose inner maximum exceeds this many times the main iterations' best is
+# not iterated (it hardly ever ends lower: half the starts are skipped, one winner in seven).
+_EXPLORE_SCREEN = 2.0
 
 
 @njit(cache=True)
@@ -368,33 +387,37 @@ def evaluate_kernel(it, target, length_min, length_max, theta_max, m, vertices, 
     """
     x, config, q, lr, lp, ldr, ldp, wr, wo, samples, dist2, residuals, hints = it
     reduced_to_config_kernel(x, config, length_min, length_max, theta_max)
-    rotation = np.empty((3, 3))
-    origin = np.empty(3)
-    miss = project_tip_kernel(config, target, length_min, length_max, theta_max, rotation, origin)
-    config_to_curvature_kernel(config, q)
-    if miss > _TIP_OK_MM:
-        # The last arc was clamped to a limit (it sits there, the step kept it there to first
-        # order): hold it and move the tip back onto Q_k with the other coordinates.
-        if miss > _RESTORE_MISS_MM or not restore_tip_kernel(
-            q,
-            config,
-            target,
-            length_min,
-            length_max,
-            theta_max,
-            m,
-            lr,
-            lp,
-            ldr,
-            ldp,
-            wr,
-            wo,
-            _TRIAL_RESTORE_STEPS,
-        ):
-            return False
-        config_to_reduced_kernel(config, x)
-        config_to_curvature_kernel(config, q)
-    chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
+    n = config.shape[0] // 3
+    k = n - 1
+    wr[0, :, :] = 0.0
+    wo[0, :] = 0.0
+    for r in range(3):
+        wr[0, r, r] = 1.0
+    for i in range(k):
+        q[i], q[n + i], q[2 * n + i] = x[i], x[k + i], x[2 * k + i]
+        chain_segment_kernel(q, i, lr, lp, ldr, ldp, wr, wo)
+    # The last segment: the arc from the end frame of the others to Q_k, clamped to its limits.
+    length, phi, theta = fit_arc_kernel(wr[k], wo[k], target, config[n + k])
+    clamped = theta > theta_max[k] or not length_min[k] <= length <= length_max[k]
+    theta = min(theta, theta_max[k])
+    length = min(max(length, length_min[k]), length_max[k])
+    config[k], config[n + k], config[2 * n + k] = length, phi, theta
+    q[k], q[n + k], q[2 * n + k] = length, theta * np.cos(phi), theta * np.sin(phi)
+    chain_segment_kernel(q, k, lr, lp, ldr, ldp, wr, wo)
+    if clamped:
+        miss = np.sqrt((wo[n, 0] - target[0]) ** 2 + (wo[n, 1] - target[1]) ** 2
+                       + (wo[n, 2] - target[2]) ** 2)  # fmt: skip
+        if miss > _TIP_OK_MM:
+            # The last arc was clamped to a limit (it sits there, the step kept it there to
+            # first order): hold it and move the tip back onto Q_k with the other coordinates.
+            if miss > _RESTORE_MISS_MM or not restore_tip_kernel(
+                q, config, target, length_min, length_max, theta_max, m, lr, lp, ldr, ldp, wr,
+                wo, _TRIAL_RESTORE_STEPS,
+            ):  # fmt: skip
+                return False
+            config_to_reduced_kernel(config, x)
+            config_to_curvature_kernel(config, q)
+            chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
     positions_kernel(q, m, wr, wo, samples)
     local_nearest_kernel(samples, vertices, count, hints, dist2, residuals)
     return True
@@ -593,10 +616,14 @@ def minimax_step_kernel(gradients, values, count, inverse_map, step, weights):
 @njit(cache=True)
 def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m,
                              vertices, count, tau_min, tau_frac, state):  # fmt: skip
-    """One damped SQP iteration on the maximum of the sample distances from iterate ``it``
-    (updated in place; ``trial`` is scratch of the same shape). Returns False when stopped."""
+    """One damped SQP iteration on the maximum of the sample distances from iterate ``it``.
+
+    ``trial`` is scratch of the same shape. Returns :data:`ACCEPTED` when ``trial`` holds the
+    new iterate (the caller swaps the two, which saves a copy), :data:`REJECTED` when ``it`` is
+    unchanged, :data:`STOPPED` when no further iteration can help.
+    """
     if state[S_DONE] != 0.0:
-        return False
+        return STOPPED
     x, config, q, lr, lp, ldr, ldp, wr, _, samples, dist2, residuals, hints = it
     n = config.shape[0] // 3
     k = n - 1
@@ -616,7 +643,7 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
     a_inv = np.empty((3, 3))
     if not abs(inverse3_kernel(a_mat, a_inv)) > 1e-12:
         state[S_DONE] = 1.0
-        return False
+        return STOPPED
     tip_map = np.empty((3, nv))
     for r in range(3):
         for j in range(nv):
@@ -687,7 +714,7 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
                 )
     if cand == 0:
         state[S_DONE] = 1.0
-        return False
+        return STOPPED
     for i in range(nv):
         for j in range(i + 1, nv):
             hess[j, i] = hess[i, j]
@@ -707,7 +734,7 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
         nf += 1
     if nf == 0:
         state[S_DONE] = 1.0
-        return False
+        return STOPPED
     gfree = np.empty((cand, nf))
     for c in range(cand):
         for a in range(nf):
@@ -774,16 +801,31 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
         state[S_TAU] = max(tau * 0.5, tau_min)
         if lam >= _LAMBDA_MAX:
             state[S_DONE] = 1.0
-        return state[S_DONE] == 0.0
-    copy_state_kernel(trial, it)
+        return STOPPED if state[S_DONE] != 0.0 else REJECTED
     state[S_LAMBDA] = max(lam / 4.0, _LAMBDA_MIN)
-    top = np.sqrt(dist2.max())
+    top = np.sqrt(trial_dist2.max())
     if top < state[S_BEST]:
         state[S_BEST] = top
         state[S_IMPROVED] = 1.0
-        best_x[:] = x
+        best_x[:] = trial_x
     state[S_TAU] = min(tau, max(tau_frac * top, tau_min))
-    return True
+    return ACCEPTED
+
+
+@njit(cache=True)
+def iterate_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m, vertices,
+                   count, tau_min, tau_frac, state, iterations):  # fmt: skip
+    """Up to ``iterations`` of :func:`minimax_iteration_kernel`; returns ``(it, trial)``, the
+    current iterate and the scratch (swapped on each accepted step)."""
+    for _ in range(iterations):
+        status = minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max,
+                                          theta_max, m, vertices, count, tau_min, tau_frac,
+                                          state)  # fmt: skip
+        if status == ACCEPTED:
+            it, trial = trial, it
+        elif status == STOPPED:
+            break
+    return it, trial
 
 
 @njit(cache=True)
@@ -796,9 +838,13 @@ def refine_finish_kernel(it, warm_config, warm_hints, best_x, target, length_min
     warm = state[S_WARM]
     state[S_FINAL] = warm
     if state[S_IMPROVED] != 0.0:
-        config[:] = warm_config
-        x[:] = best_x
-        if evaluate_kernel(it, target, length_min, length_max, theta_max, m, vertices, count):
+        # After the fine iterations ``it`` already holds the best iterate (they only accept
+        # descent).
+        if state[S_FULL] == 0.0:
+            config[:] = warm_config
+            x[:] = best_x
+        if state[S_FULL] != 0.0 or evaluate_kernel(it, target, length_min, length_max,
+                                                   theta_max, m, vertices, count):  # fmt: skip
             refined = np.sqrt(exact_max_kernel(samples, vertices, count, centers, radii, hints,
                                                dist2, residuals))  # fmt: skip
             if refined < warm:
@@ -830,6 +876,107 @@ def previous_start_kernel(previous, index, advance, trial, it, best_x, state, ta
             state[S_IMPROVED] = 1.0
             best_x[:] = trial[0]
             copy_state_kernel(trial, it)
+
+
+@njit(cache=True)
+def explore_direction_count(n):
+    """Length directions of the explore starts of an n-segment robot
+    (:func:`explore_move_kernel`): each of the first n-1 lengths up and down, and each pair of
+    them traded one for the other both ways."""
+    k = n - 1
+    return 2 * k + k * (k - 1)
+
+
+@njit(cache=True)
+def explore_move_kernel(x, direction, fraction, length_min, length_max):
+    """Move the lengths of ``x`` (3(n-1),) along explore direction ``direction``.
+
+    ``2 i`` and ``2 i + 1`` move length ``i`` (of the first n-1) up or down by ``fraction`` of
+    its range; then, for each pair ``i < j`` in turn, two directions lengthen ``i`` and shorten
+    ``j`` by ``fraction`` of the smaller range, or the reverse.
+    """
+    k = x.shape[0] // 3
+    if direction < 2 * k:
+        first, second = direction // 2, -1
+        sign = 1.0 if direction % 2 == 0 else -1.0
+        delta = fraction * (length_max[first] - length_min[first])
+    else:
+        pair = (direction - 2 * k) // 2
+        sign = 1.0 if (direction - 2 * k) % 2 == 0 else -1.0
+        first = 0
+        while pair >= k - 1 - first:
+            pair -= k - 1 - first
+            first += 1
+        second = first + 1 + pair
+        delta = fraction * min(length_max[first] - length_min[first],
+                               length_max[second] - length_min[second])  # fmt: skip
+    x[first] += sign * delta
+    if second >= 0:
+        x[second] -= sign * delta
+
+
+@njit(cache=True)
+def explore_setup_kernel(previous, schedule, starts, fraction, it, target, length_min,
+                         length_max, theta_max, m_inner, vertices, count, tau_frac, tau_min,
+                         state):  # fmt: skip
+    """The explore start: the best of ``starts`` moves of the previous shape's lengths.
+
+    Move ``schedule + j`` (j < ``starts``) of the cycle of ``2 D`` moves (``D`` =
+    :func:`explore_direction_count`) is direction ``t mod D`` (:func:`explore_move_kernel`) at
+    ``fraction`` for ``t < D`` and twice it after. The last arc is refitted to ``Q_k``, so the
+    last segment takes up the difference. The local search of the iterations rarely leaves a
+    basin of ``d_k``; where the optimum moves to another one (growth passed from one segment to
+    another), such a start finds it. The start with the lowest inner maximum is kept, if that
+    is within :data:`_EXPLORE_SCREEN` times the iterations' best so far.
+
+    Returns ``(other, other_best_x, other_state, ready)``: its iterate (``it``'s shape), best
+    ``x`` and state for :func:`minimax_iteration_kernel`, and whether it can be iterated.
+    """
+    n = previous.shape[0] // 3
+    k = n - 1
+    directions = explore_direction_count(n)
+    other = make_state_kernel(n, m_inner)
+    probe = make_state_kernel(n, m_inner)
+    other_state = np.zeros(STATE_SIZE)
+    best = _EXPLORE_SCREEN * state[S_BEST]
+    ready = False
+    for j in range(starts):
+        t = (schedule + j) % (2 * directions)
+        x = probe[0]
+        probe[1][:] = previous
+        probe[12][:] = it[12]
+        config_to_reduced_kernel(previous, x)
+        explore_move_kernel(x, t % directions, fraction if t < directions else 2.0 * fraction,
+                            length_min, length_max)  # fmt: skip
+        if not evaluate_kernel(probe, target, length_min, length_max, theta_max, m_inner,
+                               vertices, count):  # fmt: skip
+            continue
+        moved = 0.0
+        for i in range(k):
+            moved = max(moved, abs(x[i] - previous[i]))
+        top = np.sqrt(probe[10].max())
+        if moved > _BOUND_SLACK and top < best:
+            best = top
+            ready = True
+            other, probe = probe, other
+    if ready:
+        other_state[S_BEST] = best
+        other_state[S_LAMBDA] = _LAMBDA_START
+        other_state[S_TAU] = max(tau_frac * best, tau_min)
+    return other, other[0].copy(), other_state, ready
+
+
+@njit(cache=True)
+def explore_merge_kernel(other, other_best_x, other_state, it, best_x, state):
+    """Take the explore start's iterate when its best inner maximum beats the main one's."""
+    state[S_ITER] += other_state[S_ITER]
+    state[S_EVALS] += other_state[S_EVALS]
+    if other_state[S_BEST] < state[S_BEST]:
+        copy_state_kernel(other, it)
+        best_x[:] = other_best_x
+        state[S_BEST] = other_state[S_BEST]
+        state[S_IMPROVED] = 1.0
+        state[S_EXPLORED] = 1.0
 
 
 @njit(cache=True)
@@ -912,6 +1059,7 @@ def refine_fine_kernel(full, warm_config, warm_hints, best_x, target, length_min
     state[S_BEST] = np.sqrt(full[10].max())
     best_x[:] = full[0]
     state[S_DONE] = 0.0
+    state[S_FULL] = 1.0
     state[S_LAMBDA] = _LAMBDA_START
     return trial, True
 
@@ -941,8 +1089,8 @@ def refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
 @njit(cache=True)
 def refine_kernel(config, previous, target, length_min, length_max, theta_max, m, m_inner,
                   vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-                  tau_min, use_previous, growth, fine_iterations, joints, frames,
-                  state):  # fmt: skip
+                  tau_min, use_previous, growth, fine_iterations, explore, explore_starts,
+                  explore_fraction, explore_iterations, joints, frames, state):  # fmt: skip
     """Refine the warm start ``config`` (3n,) in place with up to ``iterations`` iterations,
     then up to ``fine_iterations`` on the metric's samples.
 
@@ -962,20 +1110,28 @@ def refine_kernel(config, previous, target, length_min, length_max, theta_max, m
         count, centers, radii, hints, inner_hints, iterations, tau_frac, tau_min, use_previous,
         growth, state)  # fmt: skip
     if ready:
-        for _ in range(iterations):
-            if not minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max,
-                                            theta_max, m_inner, vertices, count, tau_min,
-                                            tau_frac, state):  # fmt: skip
-                break
+        it, trial = iterate_kernel(it, trial, best_x, target, length_min, length_max, theta_max,
+                                   m_inner, vertices, count, tau_min, tau_frac, state,
+                                   iterations)  # fmt: skip
+        if explore >= 0 and explore_iterations > 0:
+            other, other_best_x, other_state, going = explore_setup_kernel(
+                previous, explore, explore_starts, explore_fraction, it, target, length_min,
+                length_max, theta_max, m_inner, vertices, count, tau_frac, tau_min,
+                state)  # fmt: skip
+            if going:
+                other, trial = iterate_kernel(other, trial, other_best_x, target, length_min,
+                                              length_max, theta_max, m_inner, vertices, count,
+                                              tau_min, tau_frac, other_state,
+                                              explore_iterations)  # fmt: skip
+                explore_merge_kernel(other, other_best_x, other_state, it, best_x, state)
         if fine_iterations > 0:
             fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_x, target,
                                              length_min, length_max, theta_max, m, vertices,
                                              count, state)  # fmt: skip
-            for _ in range(fine_iterations if going else 0):
-                if not minimax_iteration_kernel(full, fine, best_x, target, length_min,
-                                                length_max, theta_max, m, vertices, count,
-                                                tau_min, tau_frac, state):  # fmt: skip
-                    break
+            if going:
+                full, fine = iterate_kernel(full, fine, best_x, target, length_min, length_max,
+                                            theta_max, m, vertices, count, tau_min, tau_frac,
+                                            state, fine_iterations)  # fmt: skip
     return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
                                   vertices, count, centers, radii, hints, inner_hints, full, it,
                                   warm_config, warm_hints, best_x, ready, joints, frames,

@@ -24,7 +24,7 @@ from contiplan.metrics import segment_residual_kernel
 CHUNK = 8
 
 # Half-width (edges) of the window a local search starts with, before walking downhill.
-_WINDOW = 2
+_WINDOW = 1
 
 
 @njit(cache=True)

@@ -10,9 +10,11 @@ only if its exact ``d_k`` is lower than the warm start's (and, with a scene, if 
 clearance); else the step returns the warm start. Where a limit kept PAHF's tip off ``Q_k``, the
 start is first moved onto ``Q_k`` (minimum-norm Newton steps). Besides the warm start, the
 iterations may start from the previous configuration (its last arc refitted to ``Q_k``) or
-from it with one proximal segment lengthened (growth starts), whichever is best.
-The next PAHF update starts from whatever the step returned. Details and measurements:
-``docs/pahf_refine.md``.
+from it with one proximal segment lengthened (growth starts), whichever is best; and each step
+one explore start (the previous shape with its lengths moved along one of a cycle of
+directions, tens of mm) gets its own iterations and wins if it ends lower, which lets the shape
+follow the per-step optimum into another basin of ``d_k``. The next PAHF update starts from
+whatever the step returned. Details and measurements: ``docs/pahf_refine.md``.
 """
 
 from __future__ import annotations
@@ -28,11 +30,18 @@ from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
 from contiplan.planners._refine_kernels import (
+    ACCEPTED,
+    S_ELAPSED,
+    S_EXPLORED,
     S_ITER,
     S_RESTORED,
     S_TIP,
     S_WARM,
     STATE_SIZE,
+    STOPPED,
+    explore_direction_count,
+    explore_merge_kernel,
+    explore_setup_kernel,
     minimax_iteration_kernel,
     refine_fine_kernel,
     refine_kernel,
@@ -46,12 +55,15 @@ from contiplan.planners.options import check_integer, check_nonnegative, check_p
 from contiplan.planners.pahf import DEFAULT_IV, PAHF
 from contiplan.planners.registry import register
 
-DEFAULT_ITERATIONS = 4
+DEFAULT_ITERATIONS = 2
 DEFAULT_INNER_SAMPLES = 10
 DEFAULT_TAU_FRAC = 0.02
 DEFAULT_TAU_MIN_MM = 0.01
 DEFAULT_GROWTH = 0.0
-DEFAULT_FINE_ITERATIONS = 2
+DEFAULT_FINE_ITERATIONS = 1
+DEFAULT_EXPLORE_FRACTION = 0.25
+DEFAULT_EXPLORE_ITERATIONS = 4
+DEFAULT_EXPLORE_STARTS = 1
 
 
 _TIMED_KERNEL: Any = None
@@ -89,24 +101,28 @@ def _timed_kernel() -> Any:
                 vertices, count, tau_min, tau_frac, state, limit, start, mark, longest, reserve,
                 budget_s, buffer):  # fmt: skip
         # Up to ``limit`` iterations, each only if one as long as the longest so far still fits;
-        # returns the clock after the last one and the longest.
+        # returns the iterate and scratch (swapped on acceptance), the clock after the last
+        # iteration and the longest.
         for _ in range(limit):
             if mark - start + longest + reserve > budget_s:
                 break
-            going = minimax_iteration_kernel(current, scratch, best_q, target, length_min,
-                                             length_max, theta_max, m, vertices, count, tau_min,
-                                             tau_frac, state)  # fmt: skip
+            status = minimax_iteration_kernel(current, scratch, best_q, target, length_min,
+                                              length_max, theta_max, m, vertices, count, tau_min,
+                                              tau_frac, state)  # fmt: skip
             later = now(buffer)
             longest = max(longest, later - mark)
             mark = later
-            if not going:
+            if status == ACCEPTED:
+                current, scratch = scratch, current
+            elif status == STOPPED:
                 break
-        return mark, longest
+        return current, scratch, mark, longest
 
     @njit
     def timed(config, previous, target, length_min, length_max, theta_max, m, m_inner,
               vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-              tau_min, use_previous, growth, fine_iterations, joints, frames, state, budget_s,
+              tau_min, use_previous, growth, fine_iterations, explore, explore_starts,
+              explore_fraction, explore_iterations, joints, frames, state, budget_s,
               buffer):  # fmt: skip
         start = now(buffer)
         full, it, trial, warm_config, warm_hints, best_q, ready = refine_setup_kernel(
@@ -117,23 +133,37 @@ def _timed_kernel() -> Any:
         mark = now(buffer)
         reserve = mark - start
         if ready:
-            mark, longest = iterate(it, trial, best_q, target, length_min, length_max, theta_max,
-                                    m_inner, vertices, count, tau_min, tau_frac, state,
-                                    iterations, start, mark, 0.0, reserve, budget_s,
-                                    buffer)  # fmt: skip
+            it, trial, mark, longest = iterate(
+                it, trial, best_q, target, length_min, length_max, theta_max, m_inner, vertices,
+                count, tau_min, tau_frac, state, iterations, start, mark, 0.0, reserve, budget_s,
+                buffer)  # fmt: skip
+            if explore >= 0 and explore_iterations > 0 and mark - start + reserve < budget_s:
+                other, other_best, other_state, going = explore_setup_kernel(
+                    previous, explore, explore_starts, explore_fraction, it, target,
+                    length_min, length_max, theta_max, m_inner, vertices, count, tau_frac,
+                    tau_min, state)  # fmt: skip
+                if going:
+                    other, trial, mark, longest = iterate(
+                        other, trial, other_best, target, length_min, length_max, theta_max,
+                        m_inner, vertices, count, tau_min, tau_frac, other_state,
+                        explore_iterations, start, now(buffer), longest, reserve, budget_s,
+                        buffer)  # fmt: skip
+                    explore_merge_kernel(other, other_best, other_state, it, best_q, state)
             if fine_iterations > 0 and mark - start + reserve < budget_s:
                 fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_q, target,
                                                  length_min, length_max, theta_max, m,
                                                  vertices, count, state)  # fmt: skip
                 # A fine iteration (the metric's samples) costs about twice an inner one.
-                iterate(full, fine, best_q, target, length_min, length_max, theta_max, m,
-                        vertices, count, tau_min, tau_frac, state,
-                        fine_iterations if going else 0, start, mark, 2.0 * longest, reserve,
-                        budget_s, buffer)  # fmt: skip
-        return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
-                                      vertices, count, centers, radii, hints, inner_hints, full,
-                                      it, warm_config, warm_hints, best_q, ready, joints, frames,
-                                      state)  # fmt: skip
+                full, fine, _, _ = iterate(
+                    full, fine, best_q, target, length_min, length_max, theta_max, m, vertices,
+                    count, tau_min, tau_frac, state, fine_iterations if going else 0, start,
+                    mark, 2.0 * longest, reserve, budget_s, buffer)  # fmt: skip
+        deviation = refine_teardown_kernel(
+            config, target, length_min, length_max, theta_max, m, vertices, count, centers,
+            radii, hints, inner_hints, full, it, warm_config, warm_hints, best_q, ready, joints,
+            frames, state)  # fmt: skip
+        state[S_ELAPSED] = now(buffer) - start
+        return deviation
 
     _TIMED_KERNEL = timed
     return timed
@@ -147,12 +177,15 @@ class PAHFRefine(PAHF):
         robot: The robot (2 or more segments are refined; one segment is PAHF alone).
         iv: PAHF's ``[k_L, theta_rot, theta_y]``; default
             :data:`~contiplan.planners.pahf.DEFAULT_IV`.
-        iterations: Most refine iterations a step on ``inner_samples`` (>= 0; 0 gives PAHF
-            exactly, whatever ``fine_iterations``). Default 4.
+        iterations: Most refine iterations a step on ``inner_samples`` from the best of the
+            warm start and the second start (>= 0; 0 gives PAHF exactly, whatever the other
+            options). Default 2.
         budget_us: Time budget of one whole step (PAHF included), microseconds; iterations stop
             when the next one would not fit (a step whose PAHF update alone used it up is
-            PAHF's, its tip moved back onto ``Q_k`` if a limit kept it off). Default None: no
-            time limit, only ``iterations``.
+            PAHF's, its tip moved back onto ``Q_k`` if a limit kept it off). The time spent
+            outside the compiled driver is estimated from the previous steps. Default None:
+            no time limit, only the iteration counts (results then do not depend on the
+            machine's speed).
         inner_samples: Backbone samples a segment inside the iterations (>= 3); ``d_k`` itself
             is always checked exactly on 20 a segment, as :mod:`contiplan.metrics` measures it.
             Default 10.
@@ -167,7 +200,15 @@ class PAHFRefine(PAHF):
             refitted), one start a segment; 0 disables them (>= 0). Default 0 (off: since the
             minimax step they no longer lower the error, docs/pahf_refine.md).
         fine_iterations: Iterations after those, on the metric's 20 samples a segment (the
-            minimax on few samples pushes the maximum between them); >= 0. Default 2.
+            minimax on few samples pushes the maximum between them); >= 0. Default 1.
+        explore_fraction: Size of the explore start's move, as a fraction of a length range
+            (:func:`~contiplan.planners._refine_kernels.explore_move_kernel`; the cycle runs
+            through every direction at this fraction, then at twice it); 0 disables the
+            explore start (>= 0). Default 0.25.
+        explore_iterations: Iterations of the explore start, on ``inner_samples`` (>= 0).
+            Default 4.
+        explore_starts: Explore moves tried a step, in turn along the cycle; the one with the
+            lowest deviation is iterated (>= 0; 0 disables). Default 1.
         scene: Obstacles (:class:`contiplan.obstacles.Scene`): PAHF then applies the posture
             adjustment, and a refined shape is kept only if its body clearance is at least the
             smaller of ``safe_distance`` and the warm start's clearance.
@@ -179,7 +220,8 @@ class PAHFRefine(PAHF):
         warm_deviation_: Exact ``d_k`` of the PAHF warm start at each step since the reset, mm
             (NaN where the time budget left no room for the refine).
         deviation_: Exact ``d_k`` of the returned configuration at each step, mm (NaN likewise).
-        iterations_: Refine iterations (inner and fine) run at each step.
+        iterations_: Refine iterations (main, explore and fine) run at each step.
+        explored_: Whether the explore start won at each step.
     """
 
     name = "pahf-refine"
@@ -196,6 +238,9 @@ class PAHFRefine(PAHF):
         second_start: bool = True,
         growth_starts: float = DEFAULT_GROWTH,
         fine_iterations: int = DEFAULT_FINE_ITERATIONS,
+        explore_fraction: float = DEFAULT_EXPLORE_FRACTION,
+        explore_iterations: int = DEFAULT_EXPLORE_ITERATIONS,
+        explore_starts: int = DEFAULT_EXPLORE_STARTS,
         scene: object = None,
         control_points: int = 20,
         max_adjust_iterations: int = 50,
@@ -211,10 +256,14 @@ class PAHFRefine(PAHF):
         self.second_start = bool(second_start)
         self.growth_starts = check_nonnegative(growth_starts, "growth_starts")
         self.fine_iterations = check_integer(fine_iterations, "fine_iterations", 0)
+        self.explore_fraction = check_nonnegative(explore_fraction, "explore_fraction")
+        self.explore_iterations = check_integer(explore_iterations, "explore_iterations", 0)
+        self.explore_starts = check_integer(explore_starts, "explore_starts", 0)
         self.samples_per_segment = SAMPLES_PER_SEGMENT
         self._state = np.zeros(STATE_SIZE)
         self._clock = np.zeros(2, dtype=np.int64)
         self._timed = None if self.budget_us is None else _timed_kernel()
+        self._explore_cycle = 2 * explore_direction_count(robot.n) if robot.n >= 2 else 1
         super().__init__(robot, iv, scene, control_points, max_adjust_iterations, iv_source)
 
     @property
@@ -229,6 +278,9 @@ class PAHFRefine(PAHF):
             "second_start": self.second_start,
             "growth_starts": self.growth_starts,
             "fine_iterations": self.fine_iterations,
+            "explore_fraction": self.explore_fraction,
+            "explore_iterations": self.explore_iterations,
+            "explore_starts": self.explore_starts,
         }
 
     def reset(self, config: np.ndarray | None = None) -> None:
@@ -238,9 +290,12 @@ class PAHFRefine(PAHF):
         self._hints = np.zeros(n * (self.samples_per_segment - 1), dtype=np.int64)
         self._inner_hints = np.zeros(n * (self.inner_samples - 1), dtype=np.int64)
         self._state[:] = 0.0
+        self._outside_s = 0.0
         self.warm_deviation_: list[float] = []
         self.deviation_: list[float] = []
         self.iterations_: list[int] = []
+        self.explored_: list[bool] = []
+        self._explore_next = 0
 
     def _step(self, target: np.ndarray) -> StepResult:
         start = time.perf_counter()
@@ -249,26 +304,39 @@ class PAHFRefine(PAHF):
         warm = super()._step(target)
         if self.iterations == 0:
             return warm
-        robot = self.robot
         config = warm.config.copy()
+        explore = -1
+        if self.explore_fraction > 0.0 and self.explore_starts > 0 and self.robot.n >= 2:
+            # The explore moves in turn, ``explore_starts`` a step.
+            explore = self._explore_next
+            self._explore_next = (explore + self.explore_starts) % self._explore_cycle
         args = (
-            config, self.config_, target, robot.length_min, robot.length_max, robot.theta_max,
+            config, self.config_, target, self._length_min, self._length_max, self._theta_max,
             self.samples_per_segment, self.inner_samples, track.vertices, track.count,
             track.centers, track.radii, self._hints, self._inner_hints, self.iterations,
             self.tau_frac, self.tau_min, self.second_start, self.growth_starts,
-            self.fine_iterations, self._joints, self._frames, self._state,
+            self.fine_iterations, explore, self.explore_starts, self.explore_fraction,
+            self.explore_iterations, self._joints, self._frames, self._state,
         )  # fmt: skip
+        timed_s = None
         if self._timed is None:
             deviation = refine_kernel(*args)
         else:
-            left_s = 1e-6 * self.budget_us - (time.perf_counter() - start)
-            if left_s > 0.0:
+            called = time.perf_counter()
+            # What the step spends outside the driver (the call, the work after it) is known
+            # from the steps before: keep it out of the driver's share.
+            left_s = 1e-6 * self.budget_us - (called - start) - self._outside_s
+            # Not yet compiled (the warm-up step of a run): compile it now, not in a timed step.
+            compiled = bool(self._timed.signatures)
+            if left_s > 0.0 or not compiled:
                 deviation = self._timed(*args, left_s, self._clock)
+                timed_s = self._state[S_ELAPSED] if compiled else None
             elif warm.tip_error_mm <= self.tip_tolerance_mm:
                 # PAHF alone used the budget up.
                 self.warm_deviation_.append(math.nan)
                 self.deviation_.append(math.nan)
                 self.iterations_.append(0)
+                self.explored_.append(False)
                 return warm
             else:
                 # PAHF used the budget up and a limit kept its tip off Q_k: put the tip back on
@@ -286,7 +354,18 @@ class PAHFRefine(PAHF):
         self.warm_deviation_.append(float(state[S_WARM]))
         self.deviation_.append(float(deviation))
         self.iterations_.append(int(state[S_ITER]))
+        self.explored_.append(bool(state[S_EXPLORED]))
         limit = warm.limit if tip_error > self.tip_tolerance_mm else ""
+        if timed_s is not None:
+            # A running mean of the time outside the driver, deaf to the scheduler's outliers
+            # (a single slow step would otherwise starve the next ones).
+            outside_s = time.perf_counter() - called - timed_s
+            estimate = self._outside_s
+            self._outside_s = (
+                outside_s
+                if estimate == 0.0
+                else 0.9 * estimate + 0.1 * min(outside_s, 2 * estimate)
+            )
         return StepResult(config, tip_error, limit)
 
     def _keeps_clearance(self, config: np.ndarray, warm_config: np.ndarray) -> bool:
