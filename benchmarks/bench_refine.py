@@ -2,15 +2,15 @@
 
 Goals (docs/pahf_refine.md): ``Error_path`` within 1.25x of ``optimal`` on Paths 1-3 and on
 a random set of two-segment paths (mean and worst ratio), median single-step time <= 100 us,
-p99 <= 300 us. Prints three Markdown tables and writes the trade-off figure (iterations or
+p99 <= 300 us. Prints Markdown tables and writes the trade-off figure (iterations or
 time budget per step against the error ratio) to ``docs/img/pahf_refine_tradeoff.png``.
 
 The random set: :func:`contiplan.learning.sampling.sample_paths` on sim3, seed 0, the
 evaluation stream, paths 0..49 (ranges in that module), step 2 mm. A second set, paths
-50..99 of the same stream, was not used in choosing the defaults: it shows how far the
-figures of the first carry over. ``optimal`` runs once per path (default options: 4 starts,
-seed 0) and its errors are the yardstick. PSO (20 ms a step) runs on Paths 1-3 only, to keep
-this script near three minutes.
+50..99 of the same stream, was held out while the explore start and the damping were chosen:
+it shows how far the figures of the first carry over. ``optimal`` runs once per path (default
+options: 4 starts, seed 0) and its errors are the yardstick. PSO (20 ms a step) runs on Paths
+1-3 only, to keep this script near two minutes.
 
     .venv/bin/python benchmarks/bench_refine.py
 """
@@ -40,6 +40,7 @@ SLOW_BASELINES = ("pso",)  # Paths 1-3 only
 HELD_OUT = (50, 100)  # paths of the second random set
 ITERATIONS = (0, 1, 2, 3, 4, 6)
 BUDGETS_US = (50.0, 75.0, 100.0, 150.0, 200.0)
+FIGURE_TOP = 1.6  # the figure's highest ratio
 FIGURE = FilePath(__file__).resolve().parents[1] / "docs" / "img" / "pahf_refine_tradeoff.png"
 
 
@@ -75,7 +76,11 @@ def evaluate(name, robot, paths, optimum, **options) -> tuple[dict[str, float], 
 
 
 def tradeoff_figure(curves: dict[str, list[dict]], out: FilePath) -> None:
-    """Error ratio (mean and worst) against median step time, one marker per setting."""
+    """Error ratio (mean and worst) against median step time, one marker per setting.
+
+    PAHF (0 iterations, about 5 us) is left out of the axes and named in the title; ratios above
+    :data:`FIGURE_TOP` are drawn at the top edge with their value.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,27 +88,34 @@ def tradeoff_figure(curves: dict[str, list[dict]], out: FilePath) -> None:
 
     from contiplan.io import atomic_write_bytes
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=False)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, title in zip(axes, ("paths13", "random"), ("Paths 1-3", "random set (50)"),
                               strict=True):  # fmt: skip
-        for label, style in (("iterations", "o-"), ("budget", "s--"), ("no explore", "x")):
-            rows = [row for row in curves[key] if row["kind"] == label]
+        pahf = next(row for row in curves[key] if row["setting"] == "0")
+        for label, style, color in (("iterations", "o-", "C0"), ("budget", "s--", "C2"),
+                                    ("no explore", "x", "C3")):  # fmt: skip
+            rows = [row for row in curves[key] if row["kind"] == label and row is not pahf]
             x = [row["median_step_us"] for row in rows]
-            ax.plot(x, [row["mean_ratio"] for row in rows], style, label=f"mean, by {label}")
-            ax.plot(x, [row["worst_ratio"] for row in rows], style, alpha=0.4,
-                    label=f"worst, by {label}")  # fmt: skip
-            for row, xi in zip(rows, x, strict=True):
-                ax.annotate(row["setting"] or label, (xi, row["mean_ratio"]), fontsize=7,
-                            textcoords="offset points", xytext=(3, 3))  # fmt: skip
+            for stat, alpha in (("mean_ratio", 1.0), ("worst_ratio", 0.45)):
+                y = [min(row[stat], FIGURE_TOP) for row in rows]
+                ax.plot(x, y, style, color=color, alpha=alpha,
+                        label=f"{stat.split('_')[0]}, {label}")  # fmt: skip
+                for row, xi, yi in zip(rows, x, y, strict=True):
+                    text = row["setting"] or label
+                    if row[stat] > FIGURE_TOP:
+                        text += f" ({row[stat]:.2g})"
+                    ax.annotate(text, (xi, yi), fontsize=7, alpha=alpha,
+                                textcoords="offset points", xytext=(3, 3))  # fmt: skip
         ax.axhline(GOAL_RATIO, color="k", lw=0.8, ls=":", label="goal 1.25x")
         ax.axvline(100.0, color="r", lw=0.8, ls=":", label="100 us")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
+        ax.set_ylim(0.98, FIGURE_TOP + 0.02)
         ax.set_xlabel("median single-step time (us)")
         ax.set_ylabel("Error_path / optimal")
-        ax.set_title(f"pahf-refine on sim3, {title}")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
+        ax.set_title(f"pahf-refine on sim3, {title}\n(PAHF: {pahf['mean_ratio']:.2f} mean, "
+                     f"{pahf['worst_ratio']:.3g} worst at {pahf['median_step_us']:.0f} us)",
+                     fontsize=9)  # fmt: skip
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     import io
 
@@ -196,8 +208,7 @@ def main() -> int:
     print(markdown_table(rows))
     print(f"Random set: {RANDOM_PATHS} two-segment paths (seed {SEED}, evaluation stream):\n")
     print(markdown_table(random_rows))
-    print(f"Second random set, paths {HELD_OUT[0]}..{HELD_OUT[1] - 1} (not used to choose the "
-          "defaults):\n")  # fmt: skip
+    print(f"Second random set, paths {HELD_OUT[0]}..{HELD_OUT[1] - 1} (held out):\n")
     print(markdown_table(held_rows))
     print("Trade-off of pahf-refine (ratios to optimal; other options at their defaults):\n")
     print(markdown_table(trade_rows))

@@ -79,7 +79,8 @@ _RESTORE_MISS_MM = 1.0
 # Newton steps of that restoration (the miss is of second order in the step: it converges fast).
 _TRIAL_RESTORE_STEPS = 4
 # An explore start whose inner maximum exceeds this many times the main iterations' best is
-# not iterated (it hardly ever ends lower: half the starts are skipped, one winner in seven).
+# not iterated: such starts hardly ever end lower (on the random set this skips half of them
+# and loses one win in seven).
 _EXPLORE_SCREEN = 2.0
 
 
