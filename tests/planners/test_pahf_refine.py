@@ -267,6 +267,25 @@ def test_time_budget_bounds_the_iterations(sim3):
     np.testing.assert_array_equal(tiny.configs, PAHF(sim3).track(path).configs)
 
 
+def test_time_budget_recovers_from_a_slow_stretch(sim3):
+    """After a stretch in which the time outside the compiled driver looked huge (as after a
+    pause of the machine), a generous budget lets the iterations run again within a few steps
+    (the estimate shrinks on the steps it keeps from iterating)."""
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path1"])
+    planner = PAHFRefine(sim3, budget_us=1e4)
+    planner.track(path)  # compiles the driver
+    planner.reset()
+    for point in path.points[:5]:
+        planner.step(point)
+    assert min(planner.iterations_) > 0
+    planner._outside_s = 1.0  # what a one-second pause would leave in the estimate
+    for point in path.points[5:]:
+        result = planner.step(point)
+        assert result.tip_error_mm < 1e-6
+    after = planner.iterations_[5:]
+    assert after[0] == 0 and max(after[:15]) > 0
+
+
 def test_time_budget_used_up_by_pahf_still_reaches_every_point(sim3):
     """Where a limit keeps PAHF's tip off a point and no time is left for an iteration, the tip
     is still put on the point: PAHF stops on this random-set path, the budgeted run does not."""

@@ -332,7 +332,9 @@ class PAHFRefine(PAHF):
                 deviation = self._timed(*args, left_s, self._clock)
                 timed_s = self._state[S_ELAPSED] if compiled else None
             elif warm.tip_error_mm <= self.tip_tolerance_mm:
-                # PAHF alone used the budget up.
+                # PAHF alone used the budget up. No driver call means no new estimate of the
+                # time outside it: let the old one shrink, else a too large one would stay.
+                self._outside_s *= 0.5
                 self.warm_deviation_.append(math.nan)
                 self.deviation_.append(math.nan)
                 self.iterations_.append(0)
@@ -341,6 +343,7 @@ class PAHFRefine(PAHF):
             else:
                 # PAHF used the budget up and a limit kept its tip off Q_k: put the tip back on
                 # it without iterations, else one slow step would end the run.
+                self._outside_s *= 0.5
                 deviation = refine_kernel(*args[:14], 0, *args[15:])
         state = self._state
         tip_error = float(state[S_TIP])
