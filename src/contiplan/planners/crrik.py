@@ -29,9 +29,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from contiplan.kinematics.arcfit import fit_configuration_kernel
-from contiplan.kinematics.pcc import forward_kinematics_kernel
-from contiplan.planners.fabrik import IterativeTipPlanner
+from contiplan.planners.fabrik import (
+    IterativeTipPlanner,
+    backward_fit_kernel,
+    restore_best_kernel,
+    tip_error_kernel,
+)
 from contiplan.planners.registry import register
 
 
@@ -76,34 +79,19 @@ def crrik_step_kernel(joints, frames, config, target, length_min, length_max, th
     the best iterate on return; ``pulled`` (n+1, 3), ``best_config`` (3n,) and ``limits`` (n,)
     are scratch space.
     """
-    n = config.shape[0] // 3
     # The start (the previous step's configuration) is the first candidate.
-    ex = joints[n, 0] - target[0]
-    ey = joints[n, 1] - target[1]
-    ez = joints[n, 2] - target[2]
-    error = np.sqrt(ex * ex + ey * ey + ez * ez)
-    best = error
+    error = best = tip_error_kernel(joints, target)
     best_config[:] = config
     iterations = 0
     while iterations < max_iterations:
         rope_pull_kernel(joints, config, target, length_max, pulled)
-        for k in range(3):
-            pulled[0, k] = 0.0  # the base is fixed
-        fit_configuration_kernel(pulled, length_min, length_max, theta_max, config, joints,
-                                 frames, limits)  # fmt: skip
+        error, best = backward_fit_kernel(pulled, target, length_min, length_max, theta_max,
+                                          config, joints, frames, limits, best,
+                                          best_config)  # fmt: skip
         iterations += 1
-        ex = joints[n, 0] - target[0]
-        ey = joints[n, 1] - target[1]
-        ez = joints[n, 2] - target[2]
-        error = np.sqrt(ex * ex + ey * ey + ez * ez)
-        if error < best:
-            best = error
-            best_config[:] = config
         if error <= tolerance:
             break
-    if error != best:  # the last iterate is not the best (or is NaN): restore
-        config[:] = best_config
-        forward_kinematics_kernel(config, joints, frames)
+    restore_best_kernel(error, best, config, best_config, joints, frames)
     return best, iterations
 
 

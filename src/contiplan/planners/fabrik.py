@@ -126,6 +126,46 @@ def forward_reaching_kernel(joints, frames, config, target, theta_max, out):
 
 
 @njit(cache=True)
+def tip_error_kernel(joints, target):
+    """``|P_n - target|`` (mm) of the joint points ``joints`` (n+1, 3)."""
+    n = joints.shape[0] - 1
+    ex = joints[n, 0] - target[0]
+    ey = joints[n, 1] - target[1]
+    ez = joints[n, 2] - target[2]
+    return np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@njit(cache=True)
+def backward_fit_kernel(forward, target, length_min, length_max, theta_max, config, joints,
+                        frames, limits, best, best_config):  # fmt: skip
+    """The backward half of a FABRIK-type iteration, shared by FABRIKc and CRRIK.
+
+    Pins the base of the forward pass's joint points ``forward`` (n+1, 3), fits the
+    configuration to them within the limits (updating ``config``, ``joints``, ``frames``,
+    ``limits``) and keeps the best iterate in ``best_config``. Returns ``(tip_error_mm,
+    best_tip_error_mm)``.
+    """
+    for k in range(3):
+        forward[0, k] = 0.0  # the base is fixed
+    fit_configuration_kernel(forward, length_min, length_max, theta_max, config, joints, frames,
+                             limits)  # fmt: skip
+    error = tip_error_kernel(joints, target)
+    if error < best:
+        best = error
+        best_config[:] = config
+    return error, best
+
+
+@njit(cache=True)
+def restore_best_kernel(error, best, config, best_config, joints, frames):
+    """Put the best iterate back into ``config``, ``joints``, ``frames`` when the last one
+    (tip error ``error``) is not it (or is NaN)."""
+    if error != best:
+        config[:] = best_config
+        forward_kinematics_kernel(config, joints, frames)
+
+
+@njit(cache=True)
 def fabrik_step_kernel(joints, frames, config, target, length_min, length_max, theta_max,
                        tolerance, max_iterations, reached, best_config, limits):  # fmt: skip
     """FABRIKc iterations from the current chain; returns ``(tip_error_mm, iterations)``.
@@ -134,34 +174,19 @@ def fabrik_step_kernel(joints, frames, config, target, length_min, length_max, t
     the best iterate on return; ``reached`` (n+1, 3), ``best_config`` (3n,) and ``limits`` (n,)
     are scratch space.
     """
-    n = config.shape[0] // 3
     # The start (the previous step's configuration) is the first candidate.
-    ex = joints[n, 0] - target[0]
-    ey = joints[n, 1] - target[1]
-    ez = joints[n, 2] - target[2]
-    error = np.sqrt(ex * ex + ey * ey + ez * ez)
-    best = error
+    error = best = tip_error_kernel(joints, target)
     best_config[:] = config
     iterations = 0
     while iterations < max_iterations:
         forward_reaching_kernel(joints, frames, config, target, theta_max, reached)
-        for k in range(3):
-            reached[0, k] = 0.0  # the base is fixed
-        fit_configuration_kernel(reached, length_min, length_max, theta_max, config, joints,
-                                 frames, limits)  # fmt: skip
+        error, best = backward_fit_kernel(reached, target, length_min, length_max, theta_max,
+                                          config, joints, frames, limits, best,
+                                          best_config)  # fmt: skip
         iterations += 1
-        ex = joints[n, 0] - target[0]
-        ey = joints[n, 1] - target[1]
-        ez = joints[n, 2] - target[2]
-        error = np.sqrt(ex * ex + ey * ey + ez * ez)
-        if error < best:
-            best = error
-            best_config[:] = config
         if error <= tolerance:
             break
-    if error != best:  # the last iterate is not the best (or is NaN): restore
-        config[:] = best_config
-        forward_kinematics_kernel(config, joints, frames)
+    restore_best_kernel(error, best, config, best_config, joints, frames)
     return best, iterations
 
 
