@@ -51,10 +51,11 @@ from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
 from contiplan.planners.objective import BEND_LEVER_MM
 
-# Indices of the per-step scalars in the ``state`` array shared by the kernels.
-S_LAMBDA, S_TAU, S_IMPROVED, S_BEST, S_WARM, S_ITER, S_DONE, S_FINAL, S_EVALS = range(9)
-S_TIP, S_RESTORED, S_EXPLORED, S_FULL, S_ELAPSED = 9, 10, 11, 12, 13
-STATE_SIZE = 14
+# Indices of the per-step scalars in the ``state`` array shared by the kernels (``S_EVALS``:
+# trial evaluations, a diagnostic).
+S_LAMBDA, S_TAU, S_IMPROVED, S_BEST, S_WARM, S_ITER, S_DONE, S_EVALS = range(8)
+S_TIP, S_RESTORED, S_EXPLORED, S_FULL, S_ELAPSED = 8, 9, 10, 11, 12
+STATE_SIZE = 13
 
 # What :func:`minimax_iteration_kernel` did: stopped (no further iteration can help), rejected
 # its step (the iterate is unchanged) or accepted it (the scratch iterate holds the new one).
@@ -456,7 +457,6 @@ def refine_begin_kernel(it, target, length_min, length_max, theta_max, m, vertic
     state[:] = 0.0
     state[S_WARM] = warm
     state[S_BEST] = warm
-    state[S_FINAL] = warm
     state[S_LAMBDA] = _LAMBDA_START
     tau = max(tau_frac * warm, tau_min)
     state[S_TAU] = tau
@@ -837,7 +837,6 @@ def refine_finish_kernel(it, warm_config, warm_hints, best_x, target, length_min
     x, config = it[0], it[1]
     samples, dist2, residuals, hints = it[9], it[10], it[11], it[12]
     warm = state[S_WARM]
-    state[S_FINAL] = warm
     if state[S_IMPROVED] != 0.0:
         # After the fine iterations ``it`` already holds the best iterate (they only accept
         # descent).
@@ -849,7 +848,6 @@ def refine_finish_kernel(it, warm_config, warm_hints, best_x, target, length_min
             refined = np.sqrt(exact_max_kernel(samples, vertices, count, centers, radii, hints,
                                                dist2, residuals))  # fmt: skip
             if refined < warm:
-                state[S_FINAL] = refined
                 return refined
     config[:] = warm_config
     hints[:] = warm_hints
