@@ -118,3 +118,97 @@ def test_robot_needs_segments():
     """A robot without segments is rejected."""
     with pytest.raises(RobotError):
         Robot(())
+
+
+ACTUATED = """
+[[segment]]
+length_min = 50.0
+length_max = 100.0
+[segment.actuation]
+kind = "tendons"
+count = 3
+distance_mm = 8.0
+offset_rad = 0.0
+routing = "coupled"
+extension = "motor"
+[segment.limits]
+max_velocity = 20.0
+max_acceleration = 200.0
+max_jerk = 5000.0
+min_position = -40.0
+max_position = 40.0
+
+[[segment]]
+length_min = 60.0
+length_max = 120.0
+[segment.actuation]
+kind = "chambers"
+angles_rad = [0.0, 1.0, 2.5, 4.0]
+distance_mm = 6.0
+routing = "independent"
+extension = "tendons"
+"""
+
+
+def test_actuation_tables_are_parsed_and_round_trip(tmp_path):
+    """[segment.actuation] and [segment.limits] are read, kept in to_dict and in to_toml."""
+    file = tmp_path / "arm.toml"
+    file.write_text(ACTUATED)
+    robot = robot_from_toml(file)
+    first, second = robot.segments
+    assert first.actuation.count == 3 and first.actuation.routing == "coupled"
+    np.testing.assert_allclose(first.actuation.angles, [0, 2 * math.pi / 3, 4 * math.pi / 3])
+    assert first.limits.max_jerk == 5000.0 and first.limits.max_position == 40.0
+    assert second.actuation.count == 4 and second.actuation.kind == "chambers"
+    assert second.limits is None
+    assert Robot.from_dict(robot.to_dict(), name="arm") == robot
+    again = tmp_path / "again.toml"
+    again.write_text(robot.to_toml())
+    assert robot_from_toml(again).segments == robot.segments
+    assert robot.to_dict()["segments"][0]["limits"]["min_position"] == -40.0
+    assert "limits" not in robot.to_dict()["segments"][1]
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ("[segment.actuation]\ncount = 2\ndistance_mm = 8\n", "at least 3"),
+        ("[segment.actuation]\nangles_rad = [0, 1]\ndistance_mm = 8\n", "at least 3"),
+        ("[segment.actuation]\ndistance_mm = 0\n", "distance_mm must be positive"),
+        ("[segment.actuation]\ndistance_mm = -2\n", "distance_mm must be positive"),
+        ("[segment.actuation]\ndistance_mm = 8\nrouting = 'spiral'\n", "routing must be one of"),
+        ("[segment.actuation]\ndistance_mm = 8\nkind = 'magnets'\n", "kind must be one of"),
+        ("[segment.actuation]\ndistance_mm = 8\nextension = 'jet'\n", "extension must be one of"),
+        ("[segment.actuation]\ndistance_mm = 8\nstiffness = 1\n", "unknown key"),
+        ("[segment.actuation]\ncount = 3\n", "missing distance_mm"),
+        ("[segment.actuation]\ndistance_mm = 8\nangles_rad = [0, 1, 1]\n", "distinct"),
+        ("[segment.limits]\nmax_velocity = 1\nmax_acceleration = 2\n", "needs a [segment.act"),
+        (
+            "[segment.actuation]\ndistance_mm = 8\n[segment.limits]\nmax_velocity = 0\n"
+            "max_acceleration = 2\n",
+            "max_velocity must be positive",
+        ),
+        (
+            "[segment.actuation]\ndistance_mm = 8\n[segment.limits]\nmax_velocity = 1\n"
+            "max_acceleration = 2\nmax_jerk = -5\n",
+            "max_jerk must be positive",
+        ),
+        (
+            "[segment.actuation]\ndistance_mm = 8\n[segment.limits]\nmax_velocity = 1\n",
+            "missing max_acceleration",
+        ),
+        (
+            "[segment.actuation]\ndistance_mm = 8\n[segment.limits]\nmax_velocity = 1\n"
+            "max_acceleration = 2\nmin_position = 3\n",
+            "min_position must be <= 0",
+        ),
+    ],
+)
+def test_bad_actuation_tables_are_one_clear_error(tmp_path, table, message):
+    """Too few actuators, non-positive distances or limits, unknown routing, kind or keys, and
+    limits without actuation each raise RobotError saying what is wrong and where."""
+    file = tmp_path / "bad.toml"
+    file.write_text("[[segment]]\nlength_min = 50\nlength_max = 100\n" + table)
+    with pytest.raises(RobotError, match="segment 1") as info:
+        robot_from_toml(file)
+    assert message in str(info.value)

@@ -2,20 +2,29 @@
 
 Lengths are in mm, angles in rad. A configuration vector follows the paper's order
 ``C = [L_1..L_n, phi_1..phi_n, theta_1..theta_n]`` (shape ``(3n,)``).
+
+A segment may also describe how it is driven (:class:`Actuation`: tendons or chambers, their
+routing, an extension actuator) and the limits of those actuators (:class:`ActuatorLimits`);
+:mod:`contiplan.actuators` turns that into the configuration-to-actuator map.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from contiplan.errors import ConfigurationError, FileFormatError, RobotError
 
-_SEGMENT_KEYS = {"length_min", "length_max", "theta_max", "radius"}
+_SEGMENT_KEYS = {"length_min", "length_max", "theta_max", "radius", "actuation", "limits"}
+ACTUATION_KINDS = ("tendons", "chambers")
+ROUTINGS = ("coupled", "independent")
+EXTENSIONS = ("motor", "tendons", "none")
 
 
 def _finite_float(value: object, what: str) -> float:
@@ -27,6 +36,181 @@ def _finite_float(value: object, what: str) -> float:
     return number
 
 
+def _choice(value: object, what: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise RobotError(f"{what} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """How a segment is driven: the ``[segment.actuation]`` table of a robot TOML.
+
+    The actuators of segment i are its tendons (or chambers) ``j = 1..count`` at angles
+    ``beta_j`` about the backbone in the segment's local frame, ``distance_mm`` from it, and,
+    with ``extension = "motor"``, one extension actuator. See :mod:`contiplan.actuators` for the
+    map from configurations to actuator positions.
+
+    Attributes:
+        distance_mm: Distance of every tendon (chamber centre) from the backbone, mm (> 0).
+        kind: ``"tendons"`` (cables) or ``"chambers"`` (pneumatic or hydraulic, same geometry).
+        count: Number of tendons (chambers), at least 3.
+        offset_rad: Angle of the first one from the segment's local x axis, rad (evenly spaced
+            tendons only).
+        angles_rad: Explicit angles ``beta_j``, rad, shape (count,); None for evenly spaced.
+        routing: ``"coupled"`` (each tendon runs from the base through every proximal segment)
+            or ``"independent"`` (it spans its own segment only).
+        extension: ``"motor"`` (one extension actuator sets L), ``"tendons"`` (the mean tendon
+            length sets L, no extension actuator) or ``"none"`` (no length actuation: L stays
+            at its initial value).
+    """
+
+    distance_mm: float
+    kind: str = "tendons"
+    count: int = 3
+    offset_rad: float = 0.0
+    angles_rad: tuple[float, ...] | None = None
+    routing: str = "coupled"
+    extension: str = "motor"
+
+    def __post_init__(self) -> None:
+        _choice(self.kind, "actuation kind", ACTUATION_KINDS)
+        _choice(self.routing, "actuation routing", ROUTINGS)
+        _choice(self.extension, "actuation extension", EXTENSIONS)
+        distance = _finite_float(self.distance_mm, "actuation distance_mm")
+        if distance <= 0:
+            raise RobotError(f"actuation distance_mm must be positive, got {distance} mm")
+        object.__setattr__(self, "distance_mm", distance)
+        object.__setattr__(self, "offset_rad", _finite_float(self.offset_rad, "offset_rad"))
+        if self.angles_rad is not None:
+            if isinstance(self.angles_rad, str | bytes) or not hasattr(self.angles_rad, "__len__"):
+                raise RobotError(
+                    f"actuation angles_rad must be a list of numbers, got {self.angles_rad!r}"
+                )
+            angles = tuple(_finite_float(a, "actuation angles_rad entry") for a in self.angles_rad)
+            object.__setattr__(self, "angles_rad", angles)
+            object.__setattr__(self, "count", len(angles))
+        if isinstance(self.count, bool) or not isinstance(self.count, int | np.integer):
+            raise RobotError(f"actuation count must be an integer, got {self.count!r}")
+        object.__setattr__(self, "count", int(self.count))
+        if self.count < 3:
+            raise RobotError(
+                f"actuation needs at least 3 {self.kind} to bend in every direction, "
+                f"got {self.count}"
+            )
+        beta = np.mod(self.angles, 2 * math.pi)
+        gaps = np.diff(np.sort(np.append(beta, beta.min() + 2 * math.pi)))
+        if gaps.min() < 1e-9:
+            raise RobotError("actuation angles_rad must be distinct (modulo 2 pi)")
+
+    @property
+    def angles(self) -> np.ndarray:
+        """``beta_j`` in rad, shape (count,): ``angles_rad``, or ``offset + 2 pi (j-1) / count``."""
+        if self.angles_rad is not None:
+            return np.array(self.angles_rad)
+        return self.offset_rad + 2 * math.pi * np.arange(self.count) / self.count
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML/JSON table this actuation was read from (``angles_rad`` or ``offset_rad``)."""
+        data: dict[str, Any] = {"kind": self.kind, "count": self.count}
+        data["distance_mm"] = self.distance_mm
+        if self.angles_rad is None:
+            data["offset_rad"] = self.offset_rad
+        else:
+            data["angles_rad"] = list(self.angles_rad)
+        data["routing"] = self.routing
+        data["extension"] = self.extension
+        return data
+
+    @classmethod
+    def from_dict(cls, table: Mapping[str, Any]) -> Actuation:
+        """Parse a ``[segment.actuation]`` table; raises RobotError for unknown or bad keys."""
+        return cls(**_table(table, "actuation", _ACTUATION_KEYS, required={"distance_mm"}))
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Limits shared by every actuator of a segment: the ``[segment.limits]`` table.
+
+    The keys are those of MoveIt's ``joint_limits.yaml``; units mm and s. Positions count from
+    the initial configuration ``C_init`` (where every actuator is at 0).
+
+    Attributes:
+        max_velocity: Largest speed, mm/s (> 0).
+        max_acceleration: Largest acceleration, mm/s^2 (> 0).
+        max_jerk: Largest jerk, mm/s^3 (> 0), or None for no jerk limit.
+        min_position: Lowest position, mm (<= 0), or None for none.
+        max_position: Highest position, mm (>= 0), or None for none.
+    """
+
+    max_velocity: float
+    max_acceleration: float
+    max_jerk: float | None = None
+    min_position: float | None = None
+    max_position: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_velocity", "max_acceleration", "max_jerk"):
+            value = getattr(self, name)
+            if value is None and name == "max_jerk":
+                continue
+            number = _finite_float(value, f"limits {name}")
+            if number <= 0:
+                raise RobotError(f"limits {name} must be positive, got {number}")
+            object.__setattr__(self, name, number)
+        for name in ("min_position", "max_position"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _finite_float(getattr(self, name), f"limits {name}"))
+        if self.min_position is not None and self.min_position > 0:
+            raise RobotError(
+                f"limits min_position must be <= 0 mm (C_init is at 0), got {self.min_position}"
+            )
+        if self.max_position is not None and self.max_position < 0:
+            raise RobotError(
+                f"limits max_position must be >= 0 mm (C_init is at 0), got {self.max_position}"
+            )
+
+    def to_dict(self) -> dict[str, float]:
+        """The TOML/JSON table, without the optional keys that are not set."""
+        return {
+            name: getattr(self, name) for name in _LIMIT_KEYS if getattr(self, name) is not None
+        }
+
+    @classmethod
+    def from_dict(cls, table: Mapping[str, Any]) -> ActuatorLimits:
+        """Parse a ``[segment.limits]`` table; raises RobotError for unknown or bad keys."""
+        return cls(
+            **_table(table, "limits", _LIMIT_KEYS, required={"max_velocity", "max_acceleration"})
+        )
+
+
+_ACTUATION_KEYS = tuple(Actuation.__dataclass_fields__)
+_LIMIT_KEYS = tuple(ActuatorLimits.__dataclass_fields__)
+
+
+def _table(
+    table: object, what: str, allowed: tuple[str, ...], required: set[str]
+) -> dict[str, Any]:
+    if not isinstance(table, Mapping):
+        raise RobotError(f"[segment.{what}] must be a table, got {table!r}")
+    unknown = set(table) - set(allowed)
+    if unknown:
+        raise RobotError(
+            f"[segment.{what}]: unknown key(s) {', '.join(sorted(unknown))} "
+            f"(allowed: {', '.join(allowed)})"
+        )
+    missing = required - set(table)
+    if missing:
+        raise RobotError(f"[segment.{what}]: missing {', '.join(sorted(missing))}")
+    if what == "actuation" and "angles_rad" in table and "offset_rad" in table:
+        raise RobotError("[segment.actuation]: give angles_rad or offset_rad, not both")
+    if what == "actuation" and "angles_rad" in table and "count" in table:
+        angles = table["angles_rad"]
+        if not isinstance(angles, list | tuple) or len(angles) != table["count"]:
+            raise RobotError("[segment.actuation]: count differs from the number of angles_rad")
+    return dict(table)
+
+
 @dataclass(frozen=True)
 class Segment:
     """One constant-curvature segment.
@@ -36,16 +220,27 @@ class Segment:
         length_max: Longest arc length in mm (>= length_min).
         theta_max: Largest bending angle in rad, in (0, 2 pi]; default pi.
         radius: Body radius in mm used for clearance (>= 0); default 5.
+        actuation: How the segment is driven, or None (a table is parsed with
+            :meth:`Actuation.from_dict`).
+        limits: Limits of the segment's actuators, or None; needs an actuation.
     """
 
     length_min: float
     length_max: float
     theta_max: float = math.pi
     radius: float = 5.0
+    actuation: Actuation | None = None
+    limits: ActuatorLimits | None = None
 
     def __post_init__(self) -> None:
         for name in ("length_min", "length_max", "theta_max", "radius"):
             object.__setattr__(self, name, _finite_float(getattr(self, name), name))
+        if self.actuation is not None and not isinstance(self.actuation, Actuation):
+            object.__setattr__(self, "actuation", Actuation.from_dict(self.actuation))
+        if self.limits is not None and not isinstance(self.limits, ActuatorLimits):
+            object.__setattr__(self, "limits", ActuatorLimits.from_dict(self.limits))
+        if self.limits is not None and self.actuation is None:
+            raise RobotError("[segment.limits] needs a [segment.actuation] table: limits of what?")
         if self.length_min <= 0:
             raise RobotError(f"length_min must be positive, got {self.length_min} mm")
         if self.length_min > self.length_max:
@@ -57,6 +252,20 @@ class Segment:
             raise RobotError(f"theta_max must be in (0, 2*pi] rad, got {self.theta_max}")
         if self.radius < 0:
             raise RobotError(f"radius must be non-negative, got {self.radius} mm")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready limits, with ``actuation`` and ``limits`` tables when the segment has them."""
+        data: dict[str, Any] = {
+            "length_min": self.length_min,
+            "length_max": self.length_max,
+            "theta_max": self.theta_max,
+            "radius": self.radius,
+        }
+        if self.actuation is not None:
+            data["actuation"] = self.actuation.to_dict()
+        if self.limits is not None:
+            data["limits"] = self.limits.to_dict()
+        return data
 
 
 @dataclass(frozen=True)
@@ -120,18 +329,47 @@ class Robot:
         return np.concatenate([self.length_min, np.zeros(2 * self.n)])
 
     def to_dict(self) -> dict:
-        """JSON-ready ``{"segments": [{length_min, length_max, theta_max, radius}, ...]}``."""
-        return {
-            "segments": [
-                {
-                    "length_min": s.length_min,
-                    "length_max": s.length_max,
-                    "theta_max": s.theta_max,
-                    "radius": s.radius,
-                }
-                for s in self.segments
-            ]
-        }
+        """JSON-ready ``{"segments": [{length_min, length_max, theta_max, radius}, ...]}``.
+
+        A segment with an actuation (limits) table also has ``"actuation"`` (``"limits"``).
+        """
+        return {"segments": [s.to_dict() for s in self.segments]}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], name: str | None = None) -> Robot:
+        """The robot of a :meth:`to_dict` object (as result files store it).
+
+        Raises:
+            RobotError: Missing or malformed segments, or invalid limits or tables.
+        """
+        segments = data.get("segments") if isinstance(data, Mapping) else None
+        if not isinstance(segments, list) or not all(isinstance(s, Mapping) for s in segments):
+            raise RobotError("a robot description needs a list of segment tables")
+        try:
+            built = tuple(Segment(**segment) for segment in segments)
+        except TypeError as exc:
+            raise RobotError(f"malformed segment table: {exc}") from None
+        return cls(built, name=str(name or data.get("name", "robot")))
+
+    def to_toml(self) -> str:
+        """The robot as a TOML file that :func:`robot_from_toml` reads back to an equal robot."""
+        lines = [f"# robot {self.name}"]
+        for segment in self.segments:
+            data = segment.to_dict()
+            tables = {key: data.pop(key) for key in ("actuation", "limits") if key in data}
+            lines += ["", "[[segment]]", *(f"{k} = {_toml_value(v)}" for k, v in data.items())]
+            for key, table in tables.items():
+                lines += [f"[segment.{key}]"]
+                lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
 
 
 def check_config(robot: Robot, config: object, *, tolerance: float = 1e-9) -> np.ndarray:
@@ -188,8 +426,9 @@ BUILTIN_ROBOTS: dict[str, Robot] = {
 def robot_from_toml(path: str | Path) -> Robot:
     """Read a robot from a TOML file with one ``[[segment]]`` table per segment.
 
-    Each table has ``length_min`` and ``length_max`` (mm) and optional ``theta_max`` (rad) and
-    ``radius`` (mm).
+    Each table has ``length_min`` and ``length_max`` (mm) and optional ``theta_max`` (rad),
+    ``radius`` (mm) and ``[segment.actuation]`` / ``[segment.limits]`` tables (see
+    :class:`Actuation`, :class:`ActuatorLimits`, docs/actuators.md).
 
     Raises:
         FileFormatError: The file is missing, unreadable or not TOML.
