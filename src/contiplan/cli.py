@@ -165,12 +165,57 @@ def _cmd_evaluate_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from contiplan.export import TRAJECTORY_FORMAT, json_format
     from contiplan.viz.figures import plot_result
     from contiplan.viz.run import load_run
+
+    if json_format(args.result) == TRAJECTORY_FORMAT:
+        return _plot_trajectory(args)
 
     run = load_run(args.result)
     out = plot_result(run, args.out, snapshots=args.snapshots, dpi=args.dpi)
     print(f"{run.label}: Error_path {run.error_mm:.3f} mm over {run.steps} steps; wrote {out}")
+    return 0
+
+
+def _plot_trajectory(args: argparse.Namespace) -> int:
+    from contiplan.export import read_trajectory
+    from contiplan.viz.trajectory import plot_trajectory
+
+    data = read_trajectory(args.result)
+    out = plot_trajectory(data, args.out, dpi=args.dpi)
+    print(
+        f"{len(data['joint_names'])} actuators over {data.get('duration_s', 0):.3f} s; wrote {out}"
+    )
+    return 0
+
+
+def _cmd_trajectory(args: argparse.Namespace) -> int:
+    from contiplan.export import write_trajectory
+    from contiplan.export.files import check_suffix
+    from contiplan.io import read_result
+    from contiplan.kinematics.robot import load_robot
+    from contiplan.timing import trajectory_from_result
+
+    check_suffix(args.out)
+    robot = load_robot(args.robot)
+    result = read_result(args.result)
+    trajectory = trajectory_from_result(
+        result, robot, args.rate, source=f"result file {args.result}"
+    )
+    planner = result.get("planner", {})
+    source = {"result": str(args.result), "planner": planner.get("name")}
+    write_trajectory(args.out, trajectory, robot, args.rate, source)
+    t = trajectory
+    print(
+        f"{robot.name}: {len(t.step_times_s)} planned configurations, {len(t.joint_names)} "
+        f"actuators, {t.duration_s:.3f} s (travel bound {t.travel_bound_s:.3f} s), peak "
+        f"velocity {t.peak_velocity_fraction.max():.3f} and acceleration "
+        f"{t.peak_acceleration_fraction.max():.3f} of the limits, {len(t.time_s)} samples; "
+        f"wrote {args.out}"
+    )
+    if not t.completed:
+        print(f"note: {t.status}")
     return 0
 
 
@@ -258,12 +303,27 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation paths")
     evaluate.set_defaults(func=_cmd_evaluate_model)
 
-    plot = commands.add_parser("plot", help="figure of a run: 3D and top views, deviation")
-    plot.add_argument("result", help="result JSON file (contiplan.track/1)")
+    plot = commands.add_parser(
+        "plot", help="figure of a run (3D and top views, deviation) or of a trajectory"
+    )
+    plot.add_argument("result", help="contiplan.track/1 or contiplan.trajectory/1 JSON file")
     plot.add_argument("--out", required=True, help="figure file: .png, .svg, .pdf or .jpg")
     plot.add_argument("--snapshots", type=int, default=5, help="robot postures drawn (default 5)")
     plot.add_argument("--dpi", type=float, default=100.0, help="resolution (default 100)")
     plot.set_defaults(func=_cmd_plot)
+
+    trajectory = commands.add_parser(
+        "trajectory", help="time-optimal actuator trajectory of a result, within the limits"
+    )
+    trajectory.add_argument("result", help="result JSON file (contiplan.track/1)")
+    trajectory.add_argument(
+        "--robot", required=True, help="robot TOML with [segment.actuation] and [segment.limits]"
+    )
+    trajectory.add_argument("--out", required=True, help="trajectory file: .json, .csv or .mcap")
+    trajectory.add_argument(
+        "--rate", type=float, default=100.0, help="samples per second (default 100)"
+    )
+    trajectory.set_defaults(func=_cmd_trajectory)
 
     animate = commands.add_parser("animate", help="animation of a run (.gif, or .mp4 with ffmpeg)")
     animate.add_argument("result", help="result JSON file (contiplan.track/1)")

@@ -38,6 +38,25 @@ class SceneError(InvalidInputError):
     """An obstacle scene is invalid (sizes, unknown tables, overlap with the robot's start)."""
 
 
+class TrajectoryError(InvalidInputError):
+    """A plan cannot be turned into a trajectory (missing limits, another robot, bad rate)."""
+
+
+class ActuatorLimitError(TrajectoryError):
+    """A plan needs an actuator beyond its position limits.
+
+    Attributes:
+        actuator: The actuator's name, e.g. ``seg3_tendon2``.
+        step: Index of the planned configuration (0 = the start) at or after which it happens.
+        value: The position it needs, mm from ``C_init``.
+        limit: The limit it passes, mm.
+    """
+
+    def __init__(self, message: str, actuator: str, step: int, value: float, limit: float):
+        super().__init__(message)
+        self.actuator, self.step, self.value, self.limit = actuator, step, value, limit
+
+
 class MissingDependencyError(ContiplanError):
     """An optional part is used but its extra is not installed (the message names the extra)."""
 
