@@ -12,6 +12,7 @@ one set-point from it every controller cycle (e.g. 1 kHz)::
         setpoints.set_target(actuated.step(q).positions)
         for _ in range(20):                    # every 1 ms
             send(setpoints.update().positions)
+    setpoints.set_target(setpoints.target)     # the same target again: stop there
 
 ruckig computes each set-point: jerk-limited (where ``max_jerk`` is given), within the velocity
 and acceleration limits, time-optimal towards the latest target. Units: mm, s.
@@ -55,7 +56,8 @@ class OnlineSetpoints:
         cycle_s: Controller cycle, s (> 0), e.g. 0.001 for 1 kHz.
         target_period_s: Time between targets, s, or None. With it the target velocity is
             the change of the target over that time (clipped to the velocity limits), so the
-            motion flows through the targets; without it each target is approached to rest.
+            motion flows through the targets (set the last target twice to stop there);
+            without it each target is approached to rest.
     """
 
     def __init__(
@@ -99,8 +101,12 @@ class OnlineSetpoints:
         self._input.target_acceleration = zero
         self._target = start
 
-    def set_target(self, positions: np.ndarray) -> None:
-        """Move towards ``positions`` (a,), mm; raises ActuatorLimitError beyond a limit."""
+    def set_target(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        """Move towards ``positions`` (a,), mm, arriving with ``velocities`` (a,), mm/s.
+
+        ``velocities`` defaults to the estimate of ``target_period_s`` (else 0). Raises
+        ActuatorLimitError for a target beyond a position limit.
+        """
         target = self._vector(positions, "target positions")
         low, high = self.limits.min_position, self.limits.max_position
         outside = np.flatnonzero((target < low) | (target > high))
@@ -114,13 +120,21 @@ class OnlineSetpoints:
                 value=float(target[a]),
                 limit=limit,
             )
-        velocity = np.zeros(self._dofs)
-        if self.target_period_s is not None:
-            cap = self.limits.max_velocity * (1 - 1e-9)
+        cap = self.limits.max_velocity * (1 - 1e-9)
+        if velocities is not None:
+            velocity = np.clip(self._vector(velocities, "target velocities"), -cap, cap)
+        elif self.target_period_s is not None:
             velocity = np.clip((target - self._target) / self.target_period_s, -cap, cap)
+        else:
+            velocity = np.zeros(self._dofs)
         self._input.target_position = target
         self._input.target_velocity = velocity
         self._target = target
+
+    @property
+    def target(self) -> np.ndarray:
+        """The latest target positions (a,), mm."""
+        return self._target.copy()
 
     def update(self) -> Setpoint:
         """The next cycle's set-point (and advance to it)."""

@@ -32,7 +32,8 @@ from contiplan.timing._deps import require_ruckig, require_toppra
 
 DEFAULT_RATE_HZ = 100.0
 MAX_SAMPLES = 10_000_000
-_GRID_PER_STEP = 16  # toppra grid points per planned step
+_GRID_PER_STEP = 16  # toppra grid points per planned step, at least
+_GRID_POINTS = 1000  # toppra grid points in all, at least (a coarse grid is slower than needed)
 _CHECK_PER_GRID = 8  # limit checks per toppra grid interval
 _LIMIT_MARGIN = 1e-4  # relative slack left below the limits by the uniform slow-down
 _SPEED_SCALES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)  # ruckig: fractions of toppra's waypoint speeds
@@ -144,7 +145,8 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
     chords = np.max(np.abs(np.diff(points, axis=0)) / vmax, axis=1)
     knots = np.concatenate([[0.0], np.cumsum(chords)])
     path = ta.SplineInterpolator(knots, points)
-    fractions = np.arange(_GRID_PER_STEP) / _GRID_PER_STEP
+    per_step = max(_GRID_PER_STEP, math.ceil(_GRID_POINTS / len(chords)))
+    fractions = np.arange(per_step) / per_step
     grid = np.append((knots[:-1, None] + np.outer(chords, fractions)).ravel(), knots[-1])
     constraints = [
         constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
@@ -171,7 +173,7 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
         inner = np.clip(np.asarray(times) / slow, 0.0, timed.duration)
         return timed(inner), timed(inner, 1) / slow, timed(inner, 2) / slow**2
 
-    at_knots = np.arange(0, len(grid), _GRID_PER_STEP)
+    at_knots = np.arange(0, len(grid), per_step)
     return _Profile(
         duration=float(timed.duration * slow),
         evaluate=evaluate,
@@ -221,17 +223,21 @@ def _ruckig_profile(points: np.ndarray, limits: LimitArrays, velocities: np.ndar
     def evaluate(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         times = np.asarray(times, dtype=float)
         index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(best) - 1)
-        states = [
-            best[i].at_time(min(t - starts[i], best[i].duration)) for t, i in zip(times, index)
-        ]
-        position, velocity, acceleration = (np.array(s, dtype=float) for s in zip(*states))
+        local = np.minimum(times - starts[index], [best[i].duration for i in index])
+        states = [best[i].at_time(t) for t, i in zip(local, index, strict=True)]
+        columns = zip(*states, strict=True)
+        position, velocity, acceleration = (np.array(c, dtype=float) for c in columns)
         return position, velocity, acceleration
 
     return _Profile(float(starts[-1]), evaluate, starts, velocities)
 
 
 def _sample_times(duration: float, step_times: np.ndarray, rate_hz: float) -> np.ndarray:
-    """Times at ``rate_hz`` from 0 and every step instant, increasing, ``duration`` last."""
+    """Times at ``rate_hz`` from 0 and every step instant, increasing, ``duration`` last.
+
+    A uniform time closer than a quarter period to a step instant is left out (the instant
+    replaces it), so no two samples are much closer than the steps themselves.
+    """
     if duration * rate_hz > MAX_SAMPLES:
         raise TrajectoryError(
             f"{duration:.4g} s at {rate_hz:g} Hz is more than {MAX_SAMPLES} samples; lower --rate"
@@ -241,7 +247,7 @@ def _sample_times(duration: float, step_times: np.ndarray, rate_hz: float) -> np
     gap = np.minimum(
         np.abs(uniform - step_times[nearest - 1]), np.abs(uniform - step_times[nearest])
     )
-    times = np.union1d(uniform[gap > _SAME_TIME_S], step_times)
+    times = np.union1d(uniform[gap > 0.25 / rate_hz], step_times)
     return times[times <= duration + _SAME_TIME_S]
 
 
@@ -355,7 +361,8 @@ def check_same_robot(robot: Robot, planned_for: Mapping[str, Any], source: str) 
             f"{source} was planned for robot {name!r} with {count} segments, not for "
             f"{robot.name!r} with {robot.n}"
         )
-    for i, (theirs, mine) in enumerate(zip(segments, robot.to_dict()["segments"]), start=1):
+    mine_all = robot.to_dict()["segments"]
+    for i, (theirs, mine) in enumerate(zip(segments, mine_all, strict=True), start=1):
         for key in _GEOMETRY_KEYS:
             value = theirs.get(key) if isinstance(theirs, Mapping) else None
             if not isinstance(value, int | float) or not math.isclose(
