@@ -67,6 +67,7 @@ def trajectory_to_dict(
         "step_times_s": t.step_times_s.tolist(),
         "duration_s": t.duration_s,
         "travel_bound_s": t.travel_bound_s,
+        "step_bound_s": t.step_bound_s,
         "jerk_limited": t.jerk_limited,
         "peak_velocity_fraction": dict(zip(names, t.peak_velocity_fraction.tolist(), strict=True)),
         "peak_acceleration_fraction": dict(

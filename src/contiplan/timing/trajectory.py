@@ -58,6 +58,8 @@ class Trajectory(NamedTuple):
         limits: The actuators' limits (each (a,)).
         travel_bound_s: A lower bound on the duration: the largest over the actuators of
             (total travel through the planned positions) / ``max_velocity``, s.
+        step_bound_s: A tighter lower bound for a motion through the planned configurations in
+            order: the sum over the steps of the largest ``|change| / max_velocity``, s.
         jerk_limited: Whether ruckig timed it under jerk limits (else toppra alone).
         completed: Whether the plan reached the end of its path.
         status: ``"ok"``, or how the plan stopped early (it is timed to its last step).
@@ -74,6 +76,7 @@ class Trajectory(NamedTuple):
     step_times_s: np.ndarray
     limits: LimitArrays
     travel_bound_s: float
+    step_bound_s: float
     jerk_limited: bool
     completed: bool
     status: str
@@ -155,27 +158,48 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
             discretization_scheme=constraint.DiscretizationType.Interpolation,
         ),
     ]
-    solver = algorithm.TOPPRA(
-        constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel"
-    )
-    timed = solver.compute_trajectory(0.0, 0.0)
-    if timed is None:
+    solver = algorithm.TOPPRA(constraints, path, gridpoints=grid)
+    _, speed, _ = solver.compute_parameterization(0.0, 0.0)
+    if speed is None or not np.all(np.isfinite(speed)):
         raise TrajectoryError("toppra found no time parameterisation of the plan")
-    speed = np.asarray(solver.problem_data.sd_vec, dtype=float)
-    # the parameteriser's own times at the grid points (constant path acceleration between)
-    grid_times = np.concatenate([[0.0], np.cumsum(2 * np.diff(grid) / (speed[:-1] + speed[1:]))])
-    check = np.linspace(0.0, timed.duration, _CHECK_PER_GRID * len(grid))
-    over_velocity = np.max(np.abs(timed(check, 1)) / vmax)
-    over_acceleration = np.max(np.abs(timed(check, 2)) / amax)
+    # between grid points the path acceleration is constant (as toppra's ParametrizeConstAccel)
+    step = np.diff(grid)
+    path_acceleration = (speed[1:] ** 2 - speed[:-1] ** 2) / (2 * step)
+    grid_times = np.concatenate([[0.0], np.cumsum(2 * step / (speed[:-1] + speed[1:]))])
+
+    def joint_state(s_values, s_speed, interval):
+        d1 = path(s_values, 1)
+        return (
+            path(s_values),
+            d1 * s_speed[:, None],
+            path(s_values, 2) * s_speed[:, None] ** 2 + d1 * path_acceleration[interval, None],
+        )
+
+    # toppra keeps the limits at its grid points: check in between, slow down uniformly to fit
+    interval = np.repeat(np.arange(len(step)), _CHECK_PER_GRID)
+    offset = np.tile(np.arange(_CHECK_PER_GRID) / _CHECK_PER_GRID, len(step)) * step[interval]
+    squared = speed[interval] ** 2 + 2 * path_acceleration[interval] * offset
+    _, velocity, acceleration = joint_state(
+        grid[interval] + offset, np.sqrt(np.maximum(squared, 0.0)), interval
+    )
+    over_velocity = np.max(np.abs(velocity) / vmax)
+    over_acceleration = np.max(np.abs(acceleration) / amax)
     slow = max(1.0, over_velocity, math.sqrt(over_acceleration)) * (1 + _LIMIT_MARGIN)
 
     def evaluate(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        inner = np.clip(np.asarray(times) / slow, 0.0, timed.duration)
-        return timed(inner), timed(inner, 1) / slow, timed(inner, 2) / slow**2
+        inner = np.clip(np.asarray(times, dtype=float) / slow, 0.0, grid_times[-1])
+        i = np.clip(np.searchsorted(grid_times, inner, side="right") - 1, 0, len(step) - 1)
+        tau = inner - grid_times[i]
+        s_values = np.clip(grid[i] + speed[i] * tau + 0.5 * path_acceleration[i] * tau**2,
+                           grid[i], grid[i + 1])  # fmt: skip
+        position, velocity, acceleration = joint_state(
+            s_values, np.maximum(speed[i] + path_acceleration[i] * tau, 0.0), i
+        )
+        return position, velocity / slow, acceleration / slow**2
 
     at_knots = np.arange(0, len(grid), per_step)
     return _Profile(
-        duration=float(timed.duration * slow),
+        duration=float(grid_times[-1] * slow),
         evaluate=evaluate,
         step_times=grid_times[at_knots] * slow,
         waypoint_velocities=path(knots, 1) * speed[at_knots, None] / slow,
@@ -343,6 +367,9 @@ def time_optimal_trajectory(
         limits=amap.limits,
         travel_bound_s=float(
             np.max(np.abs(np.diff(points, axis=0)).sum(axis=0) / amap.limits.max_velocity)
+        ),
+        step_bound_s=float(
+            np.sum(np.max(np.abs(np.diff(points, axis=0)) / amap.limits.max_velocity, axis=1))
         ),
         jerk_limited=jerk_limited,
         completed=status == "ok",
