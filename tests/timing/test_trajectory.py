@@ -80,6 +80,20 @@ def test_planned_configurations_are_passed_in_order(timed, path3_plan):
     np.testing.assert_allclose(t.tips_mm[at[1:]], path3_plan["path_points"], atol=1e-6)
 
 
+def test_actuators_move_monotonically_between_planned_positions(timed, path3_plan):
+    """Between two consecutive planned configurations every actuator stays between its two
+    planned positions: no overshoot and no back-and-forth between steps."""
+    robot, t = timed
+    planned = ActuatorMap.from_robot(robot).positions(np.array(path3_plan["configs"]))
+    for k in range(len(planned) - 1):
+        between = t.positions_mm[
+            (t.time_s >= t.step_times_s[k]) & (t.time_s <= t.step_times_s[k + 1])
+        ]
+        low = np.minimum(planned[k], planned[k + 1]) - 1e-9
+        high = np.maximum(planned[k], planned[k + 1]) + 1e-9
+        assert np.all((between >= low) & (between <= high)), k
+
+
 def test_rest_to_rest_at_the_rate(timed):
     """The motion starts and ends at rest (and, jerk-limited, without acceleration); between
     the planned instants samples come at the rate; the duration is at least the travel bound."""

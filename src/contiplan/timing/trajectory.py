@@ -1,9 +1,10 @@
 """Time-optimal trajectories through planned configurations, within actuator limits.
 
 The planned configurations ``C_0..C_p`` become actuator positions ``P_0..P_p``
-(:class:`~contiplan.actuators.ActuatorMap`). A cubic spline through them is the geometric path,
-its parameter ``s`` the chord length in time units (per step, the largest ``|dP| / max_velocity``
-over the actuators); toppra finds the fastest ``s(t)`` from rest to rest under every actuator's
+(:class:`~contiplan.actuators.ActuatorMap`). A monotone (PCHIP) cubic through them is the
+geometric path, so every actuator moves monotonically from one planned position to the next; its
+parameter ``s`` is the chord length in time units (per step, the largest ``|dP| / max_velocity``
+over the actuators). toppra finds the fastest ``s(t)`` from rest to rest under every actuator's
 velocity and acceleration limits. toppra keeps the limits at its grid points only, so the whole
 motion is then slowed uniformly by the (small) factor that keeps them everywhere in between.
 
@@ -139,6 +140,34 @@ def _check_positions(
     )
 
 
+def _monotone_path(ta: Any, knots: np.ndarray, points: np.ndarray) -> Any:
+    """toppra's geometric path through ``points`` (w, a) at ``knots`` (w,): a PCHIP interpolant,
+    so each actuator moves monotonically between consecutive points (a cubic spline overshoots
+    them by up to 2.4 mm on Path2) at the price of a second derivative that jumps at the knots."""
+    from scipy.interpolate import PchipInterpolator
+
+    spline = PchipInterpolator(knots, points, axis=0)
+    derivatives = (spline, spline.derivative(1), spline.derivative(2))
+
+    class MonotonePath(ta.interpolator.AbstractGeometricPath):
+        def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
+            return derivatives[order](s)
+
+        @property
+        def dof(self) -> int:
+            return points.shape[1]
+
+        @property
+        def path_interval(self) -> np.ndarray:
+            return np.array([knots[0], knots[-1]])
+
+        @property
+        def waypoints(self) -> tuple[np.ndarray, np.ndarray]:
+            return knots, points
+
+    return MonotonePath()
+
+
 def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
     """Time-optimal rest-to-rest motion along a cubic spline through ``points`` (w, a)."""
     ta = require_toppra()
@@ -147,10 +176,12 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
     vmax, amax = limits.max_velocity, limits.max_acceleration
     chords = np.max(np.abs(np.diff(points, axis=0)) / vmax, axis=1)
     knots = np.concatenate([[0.0], np.cumsum(chords)])
-    path = ta.SplineInterpolator(knots, points)
+    path = _monotone_path(ta, knots, points)
     per_step = max(_GRID_PER_STEP, math.ceil(_GRID_POINTS / len(chords)))
     fractions = np.arange(per_step) / per_step
     grid = np.append((knots[:-1, None] + np.outer(chords, fractions)).ravel(), knots[-1])
+    # the path's second derivative jumps at the knots: constrain just before each one too
+    grid = np.sort(np.append(grid, knots[1:-1] - 1e-6 * np.minimum(chords[:-1], chords[1:])))
     constraints = [
         constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
         constraint.JointAccelerationConstraint(
@@ -197,7 +228,7 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
         )
         return position, velocity / slow, acceleration / slow**2
 
-    at_knots = np.arange(0, len(grid), per_step)
+    at_knots = np.searchsorted(grid, knots)
     return _Profile(
         duration=float(grid_times[-1] * slow),
         evaluate=evaluate,
