@@ -47,7 +47,8 @@ class ActuatorLimitError(TrajectoryError):
 
     Attributes:
         actuator: The actuator's name, e.g. ``seg3_tendon2``.
-        step: Index of the planned configuration (0 = the start) at or after which it happens.
+        step: Index of the planned configuration (0 = the start) at or after which it happens;
+            -1 for an online target.
         value: The position it needs, mm from ``C_init``.
         limit: The limit it passes, mm.
     """

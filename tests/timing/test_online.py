@@ -49,11 +49,12 @@ def test_streamed_targets_give_set_points_within_the_limits(tendon_sim3, path3_p
 def test_target_beyond_a_limit_is_refused(tendon_sim3):
     """A target past max_position raises ActuatorLimitError and leaves the set-points alone."""
     amap = ActuatorMap.from_robot(tendon_sim3)
-    setpoints = OnlineSetpoints(amap.limits)
+    setpoints = OnlineSetpoints(amap.limits, names=amap.names)
     target = np.zeros(amap.count)
     target[4] = 500.0
-    with pytest.raises(ActuatorLimitError):
+    with pytest.raises(ActuatorLimitError, match="seg2_tendon1") as info:
         setpoints.set_target(target)
+    assert (info.value.actuator, info.value.value, info.value.limit) == ("seg2_tendon1", 500, 160)
     assert setpoints.update().reached
 
 

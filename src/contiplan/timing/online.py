@@ -6,7 +6,8 @@ configuration), feeds those positions to :class:`OnlineSetpoints` as the new tar
 one set-point from it every controller cycle (e.g. 1 kHz)::
 
     actuated = ActuatedPlanner(make_planner("pahf-refine", robot))
-    setpoints = OnlineSetpoints(actuated.actuators.limits, cycle_s=0.001, target_period_s=0.02)
+    amap = actuated.actuators
+    setpoints = OnlineSetpoints(amap.limits, cycle_s=0.001, target_period_s=0.02, names=amap.names)
     setpoints.reset(actuated.reset())
     for q in tip_targets:                      # every 20 ms
         setpoints.set_target(actuated.step(q).positions)
@@ -21,6 +22,7 @@ and acceleration limits, time-optimal towards the latest target. Units: mm, s.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -54,6 +56,7 @@ class OnlineSetpoints:
         limits: Per-actuator limits (``ActuatorMap.limits``); velocity and acceleration must be
             finite, an infinite jerk means no jerk limit.
         cycle_s: Controller cycle, s (> 0), e.g. 0.001 for 1 kHz.
+        names: Actuator names (a,) for error messages (``ActuatorMap.names``); default indices.
         target_period_s: Time between targets, s, or None. With it the target velocity is
             the change of the target over that time (clipped to the velocity limits), so the
             motion flows through the targets (set the last target twice to stop there);
@@ -61,7 +64,11 @@ class OnlineSetpoints:
     """
 
     def __init__(
-        self, limits: LimitArrays, cycle_s: float = 0.001, target_period_s: float | None = None
+        self,
+        limits: LimitArrays,
+        cycle_s: float = 0.001,
+        target_period_s: float | None = None,
+        names: Sequence[str] | None = None,
     ) -> None:
         self._ruckig = require_ruckig()
         for name, value in (("cycle_s", cycle_s), ("target_period_s", target_period_s)):
@@ -75,6 +82,9 @@ class OnlineSetpoints:
         self.cycle_s = float(cycle_s)
         self.target_period_s = target_period_s
         self._dofs = len(limits.max_velocity)
+        self.names = tuple(names) if names is not None else tuple(map(str, range(self._dofs)))
+        if len(self.names) != self._dofs:
+            raise TrajectoryError(f"{len(self.names)} names for {self._dofs} actuators")
         self._generator = self._ruckig.Ruckig(self._dofs, self.cycle_s)
         self._input = self._ruckig.InputParameter(self._dofs)
         self._output = self._ruckig.OutputParameter(self._dofs)
@@ -114,8 +124,9 @@ class OnlineSetpoints:
             a = int(outside[0])
             limit = float(low[a] if target[a] < low[a] else high[a])
             raise ActuatorLimitError(
-                f"target of actuator {a} is {target[a]:.4g} mm, beyond its limit {limit:g} mm",
-                actuator=str(a),
+                f"target of actuator {self.names[a]} is {target[a]:.4g} mm, beyond its limit "
+                f"{limit:g} mm",
+                actuator=self.names[a],
                 step=-1,
                 value=float(target[a]),
                 limit=limit,

@@ -108,13 +108,14 @@ class _Profile(NamedTuple):
     waypoint_velocities: np.ndarray
 
 
-def _require_limits(robot: Robot) -> None:
-    for i, segment in enumerate(robot.segments, start=1):
-        if segment.limits is None:
-            raise TrajectoryError(
-                f"segment {i} of robot {robot.name!r} has no [segment.limits] table: a trajectory "
-                f"needs max_velocity and max_acceleration for every actuator"
-            )
+def _require_limits(amap: ActuatorMap, robot: Robot) -> None:
+    finite = np.isfinite(amap.limits.max_velocity) & np.isfinite(amap.limits.max_acceleration)
+    if not finite.all():
+        i = int(amap.segment[np.argmin(finite)])
+        raise TrajectoryError(
+            f"segment {i} of robot {robot.name!r} has no [segment.limits] table: a trajectory "
+            f"needs max_velocity and max_acceleration for every actuator"
+        )
 
 
 def _check_positions(
@@ -169,7 +170,7 @@ def _monotone_path(ta: Any, knots: np.ndarray, points: np.ndarray) -> Any:
 
 
 def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
-    """Time-optimal rest-to-rest motion along a cubic spline through ``points`` (w, a)."""
+    """Time-optimal rest-to-rest motion along the monotone path through ``points`` (w, a)."""
     ta = require_toppra()
     from toppra import algorithm, constraint
 
@@ -247,12 +248,12 @@ def _ruckig_profile(points: np.ndarray, limits: LimitArrays, velocities: np.ndar
     best: list[Any] | None = None
     for scale in _SPEED_SCALES:
         targets = np.clip(velocities * scale, -cap, cap)
-        targets[-1] = 0.0
+        targets[[0, -1]] = 0.0  # rest to rest
         pieces: list[Any] = []
         for k in range(len(points) - 1):
             request = rk.InputParameter(dofs)
             request.current_position = points[k]
-            request.current_velocity = targets[k] if k else np.zeros(dofs)
+            request.current_velocity = targets[k]
             request.current_acceleration = np.zeros(dofs)
             request.target_position = points[k + 1]
             request.target_velocity = targets[k + 1]
@@ -335,12 +336,12 @@ def time_optimal_trajectory(
     """
     if (
         isinstance(rate_hz, bool)
-        or not (isinstance(rate_hz, int | float) and rate_hz > 0)
-        or not (math.isfinite(rate_hz))
+        or not isinstance(rate_hz, int | float)
+        or not 0 < rate_hz < math.inf
     ):
         raise TrajectoryError(f"the sampling rate must be a positive number of Hz, got {rate_hz!r}")
     amap = ActuatorMap.from_robot(robot) if actuators is None else actuators
-    _require_limits(robot)
+    _require_limits(amap, robot)
     planned = np.asarray(configs, dtype=float)
     if planned.ndim != 2 or len(planned) == 0:
         raise ConfigurationError(
