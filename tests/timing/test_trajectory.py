@@ -195,3 +195,36 @@ def test_two_configurations_without_jerk_limit_is_bang_bang(tendon_sim3):
         v, a = 20.0, 200.0
         best = 2 * np.sqrt(extension / a) if extension < v * v / a else extension / v + v / a
         assert best <= t.duration_s <= best * 1.01
+
+
+def test_one_step_with_jerk_limit_is_the_s_curve(tendon_sim3):
+    """One extension step of 30 mm reaching every limit: the fastest rest-to-rest S-curve takes
+    D / v + v / a + a / j (closed form); ruckig's time matches it."""
+    start = tendon_sim3.initial_config()
+    end = start.copy()
+    end[0] += 30.0
+    t = time_optimal_trajectory(tendon_sim3, np.array([start, end]), rate_hz=1000.0)
+    v, a, j = 20.0, 200.0, 5000.0
+    assert t.jerk_limited
+    assert t.duration_s == pytest.approx(30.0 / v + v / a + a / j, rel=1e-9)
+
+
+def test_independent_chambers_without_extension_motor():
+    """proto2 with four independent chambers a segment: a PAHF plan on P1P2 is timed within its
+    limits and passes through every planned configuration."""
+    from contiplan.paths.path import Path
+    from contiplan.planners.pahf import PAHF
+    from contiplan.scenarios import PROTO2_PATHS
+
+    from .conftest import EXAMPLES
+
+    robot = load_robot(str(EXAMPLES / "proto2_chambers.toml"))
+    plan = PAHF(robot, iv=(0.0, 0.0, 0.0)).track(Path.from_pcc(robot, PROTO2_PATHS["P1P2"]))
+    t = time_optimal_trajectory(robot, plan.configs)
+    assert t.joint_names[0] == "seg1_chamber1" and len(t.joint_names) == 8 and not t.jerk_limited
+    at = np.searchsorted(t.time_s, t.step_times_s)
+    np.testing.assert_allclose(
+        t.positions_mm[at], ActuatorMap.from_robot(robot).positions(plan.configs), atol=1e-9
+    )
+    velocity = _divided(t.positions_mm, t.time_s)
+    assert np.all(np.abs(velocity) <= t.limits.max_velocity * (1 + RELATIVE))
