@@ -1,4 +1,4 @@
-"""Benchmark: posture adjustment on random scenes that plain PAHF runs into (SPEC 6).
+"""Benchmark: docs/conventions.md#posture-adjustment on random scenes that plain PAHF runs into.
 
 Each scene comes from :func:`contiplan.obstacles.generate.random_blocking_case` on sim3: plain
 PAHF's body comes within ``safe_distance`` (5 mm) of one obstacle while every path point stays

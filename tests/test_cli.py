@@ -1,4 +1,4 @@
-"""The command-line contract of SPEC 8: result files and bad input."""
+"""The command-line contract of docs/conventions.md#command-line: result files and bad input."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def _track(tmp_path, *extra: str, out: str = "r.json") -> tuple[int, object]:
 
 
 def test_track_writes_a_spec_8_result(tmp_path, capsys):
-    """`contiplan track` writes contiplan.track/1 with every field of SPEC 8, consistent shapes."""
+    """`contiplan track` writes all fields of docs/conventions.md#result-file, consistent shapes."""
     status, target = _track(tmp_path, "--iv", "0,0,0")
     assert status == 0
     data = json.loads(target.read_text())

@@ -1,4 +1,4 @@
-"""The tracking metric of head-following (paper Eqs. 10-12, made precise in SPEC 4).
+"""The tracking metric of head-following (paper Eqs. 10-12; docs/conventions.md#tracking-metric).
 
 At step k the reference curve ``Gamma_k`` is the initial backbone followed by the polyline
 ``initial tip -> Q_1 -> ... -> Q_k``: the track the head has laid. The deviation ``d_k`` is the

@@ -1,4 +1,4 @@
-"""The paper's reference scenarios (SPEC 3): paths and fixed auxiliary-point parameters."""
+"""The paper's reference scenarios (docs/conventions.md#scenarios): paths and fixed IVs."""
 
 from __future__ import annotations
 

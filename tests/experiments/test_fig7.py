@@ -12,7 +12,7 @@ from contiplan.viz.run import load_run
 
 
 def test_iv1_on_path1_matches_the_spec_sanity_figure():
-    """fig7's IV1 run on Path1 (2 mm) gives SPEC 5's independent figure, about 11.8 mm."""
+    """fig7's IV1 run on Path1 (2 mm): docs/conventions.md#reference-figures, about 11.8 mm."""
     runs = fig7.fig7_runs(paths=("Path1",))
     assert runs["Path1"]["IV1"].error_mm == pytest.approx(11.79, abs=0.05)
 

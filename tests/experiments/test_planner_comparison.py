@@ -92,7 +92,7 @@ def test_reproduce_writes_markdown_and_csv(tmp_path, monkeypatch, rows, module):
 
 
 def test_proto2_paths_start_at_its_tip():
-    """The prototype paths of SPEC 3 (P5P6 excluded) are built on proto2."""
+    """The prototype paths of docs/conventions.md#scenarios (P5P6 excluded) are built on proto2."""
     paths = proto2_paths()
     assert list(paths) == ["P1P2", "P3P4", "P7P8"]
     assert all(abs(p.start[2] - 275.0) < 1e-9 for p in paths.values())

@@ -37,7 +37,7 @@ def test_invalid_segments_are_rejected(kwargs):
 
 
 def test_builtin_robots_match_the_spec():
-    """sim3 and proto2 have the limits of SPEC 3."""
+    """sim3 and proto2 have the limits of docs/conventions.md#reference-robots."""
     sim3, proto2 = load_robot("sim3"), load_robot("proto2")
     np.testing.assert_array_equal(sim3.length_min, [50, 60, 60])
     np.testing.assert_array_equal(sim3.length_max, [100, 120, 120])

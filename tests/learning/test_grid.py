@@ -22,7 +22,7 @@ def _ry(a: float) -> np.ndarray:
 
 
 def _aux_direction(n: np.ndarray, theta_rot: float, theta_y: float) -> np.ndarray:
-    """F(theta_rot) G(theta_y) n straight from SPEC 5's matrices."""
+    """F(theta_rot) G(theta_y) n straight from docs/conventions.md#eqs-3-5-auxiliary-point."""
     theta_z = math.atan2(n[1], n[0])
     g = _rz(theta_z) @ _ry(theta_y) @ _rz(-theta_z)
     cross = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])

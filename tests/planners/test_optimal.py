@@ -25,7 +25,7 @@ def test_beats_pahf_on_path1_and_meets_the_constraints(sim3):
     assert result.error_mm <= reference.error_mm
     lower, upper = sim3.config_bounds
     assert np.all(result.configs >= lower - 1e-9) and np.all(result.configs <= upper + 1e-9)
-    # SPEC 4 quotes about 1.5 mm for this reference on Path1.
+    # docs/conventions.md#reference-figures: about 1.5 mm for this reference on Path1.
     assert result.error_mm == pytest.approx(1.5, abs=0.1)
 
 

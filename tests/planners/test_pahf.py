@@ -1,4 +1,4 @@
-"""PAHF head-following: tip on the path, limits, invariances and the SPEC 5 sanity figures."""
+"""PAHF head-following: tip on the path, limits, invariances and the reference figures."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def test_tip_is_on_every_path_point_and_limits_hold(sim3, name, iv):
     ("name", "expected_mm"), [("Path1", 11.8), ("Path2", 11.4), ("Path3", 15.1)]
 )
 def test_iv1_matches_the_independent_sketch(sim3, name, expected_mm):
-    """IV1 gives the Error_path of SPEC 5's independent sketch (11.8 / 11.4 / 15.1 mm)."""
+    """IV1 gives the Error_path of docs/conventions.md#reference-figures (11.8 / 11.4 / 15.1 mm)."""
     result = PAHF(sim3, iv=TABLE2_IVS["IV1"]).track(Path.from_pcc(sim3, SIM3_PATHS[name]))
     assert result.error_mm == pytest.approx(expected_mm, abs=0.15)
 

@@ -20,7 +20,7 @@ from .conftest import SCENE
 
 
 def test_spec_tables_become_primitives():
-    """SPEC 8's scene tables give one primitive per table, with their numbers."""
+    """The tables of docs/conventions.md#scene-file give one primitive each, with their numbers."""
     shapes = shapes_from_scene(SCENE)
     assert [type(s) for s in shapes] == [Sphere, Capsule, Box]
     assert shapes[0].radius == 8.0

@@ -5,7 +5,7 @@ Three scenarios, each with a shipped scene file (``contiplan/data/scenes``):
 - ``Path4`` on ``sim3`` in a confined space (paper 3.3, Fig. 9), scene ``fig9_path4``;
 - ``P5P6`` on ``proto2`` (paper 4.3, Fig. 12), the sideways line moved up to start at the
   initial tip, ``(0, 0, 275) -> (0, 150, 275)`` (the paper's line is at z = 265, 10 mm below
-  proto2's initial tip, and SPEC 2 makes paths start there), scene ``fig9_p5p6``;
+  proto2's initial tip, where paths start: docs/conventions.md#paths), scene ``fig9_p5p6``;
 - ``P7P8`` on ``proto2`` (paper 4.3, Fig. 13), scene ``fig9_p7p8``.
 
 Each runs PAHF twice over the same scene: plain (clearance only measured) and with the

@@ -26,16 +26,16 @@ TIMING_REFERENCE = "pahf"
 def sim3_paths(
     names: Sequence[str] = TABLE_PATHS, step_mm: float = DEFAULT_STEP_MM
 ) -> dict[str, Path]:
-    """The paper's sim3 paths by name (SPEC 3), resampled at ``step_mm``."""
+    """The paper's sim3 paths by name (docs/conventions.md#scenarios), resampled at ``step_mm``."""
     robot = BUILTIN_ROBOTS["sim3"]
     return {name: Path.from_pcc(robot, SIM3_PATHS[name], step_mm) for name in names}
 
 
 def proto2_paths(step_mm: float = DEFAULT_STEP_MM) -> dict[str, Path]:
-    """The prototype's PCC paths P1P2, P3P4, P7P8 (SPEC 3).
+    """The prototype's PCC paths P1P2, P3P4, P7P8 (docs/conventions.md#scenarios).
 
     P5P6 is left out: it is the line from (0, 0, 265) but proto2's initial tip is at
-    (0, 0, 275), so it does not start at the tip as a head-following path must (SPEC 2).
+    (0, 0, 275), so it does not start at the tip as a path must (docs/conventions.md#paths).
     """
     robot = BUILTIN_ROBOTS["proto2"]
     return {name: Path.from_pcc(robot, params, step_mm) for name, params in PROTO2_PATHS.items()}

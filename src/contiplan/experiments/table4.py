@@ -1,7 +1,7 @@
 """Table 4: median single-step time of every planner on Paths 1-3 of sim3, next to the paper's.
 
 All planners run in one go (:func:`contiplan.experiments.planner_comparison.compare_planners`).
-A step is timed from receiving ``Q_k`` to returning ``C_k`` after a warm-up (SPEC 4). The paper
+Steps are timed as in docs/conventions.md#tracking-metric (after a warm-up). The paper
 reports means over 100 steps on other hardware, so compare ratios (``time_ratio_to_pahf``, both
 measured here and in the paper), not absolute times.
 """

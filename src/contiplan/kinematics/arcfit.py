@@ -1,4 +1,4 @@
-"""Inverse of the PCC model: the constant-curvature arcs through given joint points (SPEC 5.3).
+"""Inverse of the PCC model: the arcs through given joint points (docs/conventions.md#arc-fitting).
 
 Segment i is the unique arc that leaves ``P_{i-1}`` along the end tangent of segment i-1 (the base
 z axis for segment 1) and ends at ``P_i``. In that segment's base frame, with chord ``c``:

@@ -13,7 +13,7 @@ With ``theta = |k|``, ``f(theta) = (1 - cos theta) / theta^2`` and ``g(theta) = 
 - ``p = L [kx f, ky f, g]`` (the segment's end point in its base frame), and
 - ``R = I + g K1 + f K2`` with ``K1 = [omega]x`` and ``K2 = [omega]x^2``,
 
-which is ``Rz(phi) Ry(theta) Rz(-phi)`` and the position of SPEC 1. Lengths in mm, bending
+which is the segment transform of docs/conventions.md#forward-kinematics. Lengths in mm, bending
 components in rad.
 """
 

@@ -178,7 +178,7 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
 
 
 BUILTIN_ROBOTS: dict[str, Robot] = {
-    # The paper's three-segment simulation robot (Section 3); SPEC 3 fixes the maxima.
+    # The paper's three-segment robot (Section 3), maxima: docs/conventions.md#reference-robots
     "sim3": Robot((Segment(50.0, 100.0), Segment(60.0, 120.0), Segment(60.0, 120.0)), name="sim3"),
     # The paper's two-segment prototype (Section 4.1).
     "proto2": Robot((Segment(105.0, 170.0), Segment(170.0, 245.0)), name="proto2"),

@@ -3,7 +3,7 @@
 The paths come from the sampler's evaluation stream (:data:`~contiplan.learning.sampling.
 EVALUATION_STREAM`), which never yields a training path whatever the seeds. For each path the
 whole grid is run (the oracle is its best IV), then the predicted IV and the paper's fixed IV1,
-IV2, IV3 (SPEC 3) and PAHF's ``DEFAULT_IV`` (the fallback). Ratios are per path,
+IV2, IV3 (docs/conventions.md#scenarios) and PAHF's ``DEFAULT_IV`` (fallback). Ratios are per path,
 ``Error_path(IV) / Error_path(oracle)``, averaged over the paths where that IV completed; a run
 that stops at a limit counts as a failure, reported separately (its error is infinite).
 """

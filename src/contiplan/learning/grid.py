@@ -1,6 +1,6 @@
 """The grid of auxiliary-point parameters ``IV = [k_L, theta_rot, theta_y]`` searched per path.
 
-Geometry behind the choice (SPEC 5): the auxiliary offset ``F(theta_rot) G(theta_y) n`` is
+Geometry (docs/conventions.md#eqs-3-5-auxiliary-point): the offset ``F(theta_rot) G(theta_y) n`` is
 ``cos(theta_y) n + sin(theta_y) (cos(theta_rot) e1 + sin(theta_rot) e2)`` in the frame
 ``(e1, e2, n)`` with ``n`` the step direction and ``e1`` the tilt direction in plane alpha. So
 ``(theta_y, theta_rot)`` are spherical angles of a direction around ``n`` and

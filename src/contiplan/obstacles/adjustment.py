@@ -1,4 +1,4 @@
-"""Local posture adjustment (paper 2.3, SPEC 6): push the body clear, base and tip fixed.
+"""Local posture adjustment (paper 2.3, docs/conventions.md#posture-adjustment), base and tip fixed.
 
 Each segment carries m (even) control points at arc fractions ``u_j = (j-1)/(m-1)``. A control
 point whose clearance is below ``safe_distance`` gets the correction

@@ -1,4 +1,4 @@
-"""Clearance between the robot body and a scene (SPEC 6), compiled with numba.
+"""Clearance between the robot body and a scene (docs/conventions.md#scene-file), in numba.
 
 The signed distance of a point to an obstacle is the distance to its surface, negative inside.
 The clearance of a body point is that distance minus the radius of the segment it belongs to:

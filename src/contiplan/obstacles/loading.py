@@ -1,4 +1,4 @@
-"""Reading scenes from TOML files and triangle meshes from STL/OBJ files (SPEC 8).
+"""Reading scenes from TOML files and meshes from STL/OBJ files (docs/conventions.md#scene-file).
 
 A scene file::
 

@@ -1,4 +1,4 @@
-"""Obstacle scenes: spheres, capsules, axis-aligned boxes and triangle meshes (SPEC 6 and 8).
+"""Obstacle scenes: spheres, capsules, boxes and triangle meshes (docs/conventions.md#scene-file).
 
 Every obstacle is a frozen value object validated on construction; a :class:`Scene` holds them
 with the ``safe_distance`` the posture adjustment keeps. Lengths in mm. A scene also packs its
@@ -226,7 +226,7 @@ class Scene:
         return f"{kind} '{obstacle.name}' (#{index + 1})"
 
     def to_dict(self) -> dict:
-        """JSON-ready scene in the TOML file's layout (SPEC 8): ``safe_distance``, ``name`` and
+        """JSON-ready scene as in docs/conventions.md#scene-file: ``safe_distance``, ``name`` and
         ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name and triangle count.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}

@@ -1,4 +1,4 @@
-"""Target paths for the tip: PCC curves and polylines, resampled by arc length (SPEC 2).
+"""Tip paths: PCC curves and polylines, resampled by arc length (docs/conventions.md#paths).
 
 A path starts at the robot's initial tip. Its points ``Q_1..Q_p`` lie every ``step_mm`` of arc
 length from the start, the start itself excluded, and the end point is always the last one.
@@ -250,7 +250,7 @@ def parse_pcc_spec(text: str) -> np.ndarray:
 
 
 def load_path(spec: str, robot: Robot, step_mm: float = DEFAULT_STEP_MM) -> Path:
-    """A path from ``pcc:...`` parameters or a CSV file of points (see SPEC 2 and 8)."""
+    """A path from ``pcc:...`` parameters or a CSV file of points (docs/conventions.md#paths)."""
     step = check_step(step_mm)
     if spec.startswith("pcc:"):
         return Path.from_pcc(robot, parse_pcc_spec(spec), step)

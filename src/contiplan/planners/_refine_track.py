@@ -1,6 +1,6 @@
 """The growing reference curve ``Gamma_k`` of a streaming planner, with fast nearest-point queries.
 
-``Gamma_k`` (SPEC 4) only grows: one vertex ``Q_k`` a step. The refine of
+``Gamma_k`` (docs/conventions.md#tracking-metric) grows only by one ``Q_k`` a step. The refine of
 :mod:`contiplan.planners.pahf_refine` asks many times a step for the nearest point of every
 backbone sample, so the search is organised around two facts:
 

@@ -195,7 +195,7 @@ class TrackResult:
         return timing_summary(self.step_time_s)
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``contiplan.track/1`` JSON object (SPEC 8)."""
+        """The ``contiplan.track/1`` JSON object (docs/conventions.md#result-file)."""
         configs = np.array(self.configs, dtype=float)
         n = self.robot.n
         configs[:, n : 2 * n] = wrap_angle(configs[:, n : 2 * n])

@@ -1,4 +1,4 @@
-"""FABRIK for continuum robots (FABRIKc, SPEC 7) with extensible segments.
+"""FABRIK for continuum robots (FABRIKc, docs/conventions.md#baselines) with extensible segments.
 
 Each constant-curvature segment i is replaced by two virtual links of equal length
 ``l_i = (L_i / theta_i) tan(theta_i / 2)`` (``L_i / 2`` at theta 0) that meet at a virtual joint

@@ -1,4 +1,4 @@
-"""Jacobian pseudo-inverse IK with the length variables (after Xu et al.; SPEC 7).
+"""Jacobian pseudo-inverse IK with the length variables (Xu et al.; docs/conventions.md#baselines).
 
 Damped least squares on the tip position over the whole configuration
 ``C = [L.., phi.., theta..]`` (3n variables), warm-started from the previous step:

@@ -1,6 +1,6 @@
 """The per-step head-following objective shared by the search-based planners (optimal, PSO).
 
-At step k the deviation ``d_k`` (SPEC 4) is the largest distance from a backbone sample to the
+At step k, ``d_k`` (docs/conventions.md#tracking-metric) is the largest distance of a sample to the
 reference curve ``Gamma_k`` (initial backbone, then ``initial tip -> Q_1 -> .. -> Q_k``). The
 search-based planners minimise it with the tip on ``Q_k``. This module has the pieces they share:
 

@@ -1,4 +1,4 @@
-"""``optimal``: the offline reference planner (SPEC 4 and 7), per-step constrained minimisation.
+"""``optimal``: the offline reference (docs/conventions.md#baselines), per-step minimisation.
 
 At step k it solves
 

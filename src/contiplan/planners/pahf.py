@@ -1,11 +1,11 @@
-"""PAHF: path-adaptive head-following with auxiliary points (paper 2.2, SPEC 5).
+"""PAHF: path-adaptive head-following with auxiliary points (docs/conventions.md#pahf-update).
 
 One update puts the tip on ``Q_k`` and moves each joint ``P_{i-1}`` (i = n..2) towards the
 auxiliary point ``P_Mi = P_i + k_L F(theta_rot) G(theta_y) (P'_i - P_i)`` by
 ``k_{i-1} |P'_i - P_i|``, ``k_{i-1} = (L_1 + .. + L_{i-1}) / (L_1 + .. + L_i)``; then the arcs
 through the moved joints are refitted within the limits.
 
-Interpretations (SPEC 5): ``G`` tilts the step vector by ``theta_y`` inside the plane through it
+See docs/conventions.md#pahf-update: ``G`` tilts the step by ``theta_y`` in the plane through it
 and the base z axis; ``F`` is Rodrigues' rotation by ``theta_rot`` about the step direction; the
 paper's circular ``k_direction`` is +1 when ``(P_Mi - P_{i-1}) . (P'_i - P_i) >= 0``, else -1.
 """
@@ -128,7 +128,7 @@ class PAHF(JointStatePlanner):
         iv: ``[k_L, theta_rot, theta_y]`` (k_L dimensionless, angles in rad); default
             :data:`DEFAULT_IV`.
         scene: Obstacles (:class:`contiplan.obstacles.Scene`); when given, every update is
-            followed by the local posture adjustment (SPEC 6, :mod:`contiplan.obstacles`).
+            followed by the local posture adjustment (docs/conventions.md#posture-adjustment).
         control_points: Control points a segment for the adjustment (even); default 20.
         max_adjust_iterations: Bound on adjustment corrections a step; default 50.
         iv_source: Where the IV came from, recorded in ``params`` (e.g. ``"given"``,

@@ -2,7 +2,7 @@
 
 Each step runs PAHF (paper 2.2, with the posture adjustment when a scene is given) and takes its
 configuration as the warm start of a bounded number of compiled minimax SQP iterations that
-lower the body's deviation ``d_k`` from ``Gamma_k`` (SPEC 4) with the tip held exactly on
+lower the deviation ``d_k`` (docs/conventions.md#tracking-metric) with the tip held exactly on
 ``Q_k`` (the last segment is the arc from the other segments' end frame to ``Q_k``) and the
 length and bending limits kept (see :mod:`contiplan.planners._refine_kernels`): first on few
 samples a segment, then a few on the metric's own samples. The refined configuration is kept

@@ -1,4 +1,4 @@
-"""PSO: a particle swarm minimising the step deviation ``d_k`` with the tip on ``Q_k`` (SPEC 7).
+"""PSO: a particle swarm minimising ``d_k`` with the tip on ``Q_k`` (docs/conventions.md#baselines).
 
 A particle is the first n-1 segments of a configuration in curvature coordinates
 ``(L, theta cos phi, theta sin phi)`` (smooth through straight segments); the last segment is

@@ -1,7 +1,7 @@
 """Obstacle primitives as the drawing code sees them: spheres, capsules, axis-aligned boxes.
 
 The viewer and the figures draw a plain tuple of these; :func:`shapes_from_scene` builds it from
-the ``scene`` entry a result file may carry (SPEC 8's scene layout: ``[[sphere]]`` with
+the ``scene`` entry a result file may carry (docs/conventions.md#scene-file: ``[[sphere]]`` with
 ``center``, ``radius``; ``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with
 ``center``, ``size``), so hooking up another source of obstacles means producing that list.
 Lengths in mm.
@@ -121,7 +121,7 @@ def _shape_from_table(kind: str, table: object) -> Shape:
 def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
     """Obstacle primitives from a scene description.
 
-    Accepted layouts: SPEC 8's tables, ``{"sphere": [...], "capsule": [...], "box": [...]}``
+    Accepted layouts: the scene file's tables, ``{"sphere": [...], "capsule": [...], "box": [...]}``
     (plural names too), or a list of entries each with a ``"type"`` (or ``"kind"``) key.
     Unknown top-level keys (``safe_distance``, a name) are ignored.
 
