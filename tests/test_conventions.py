@@ -14,6 +14,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from contiplan.cli import main
 from contiplan.kinematics.pcc import forward_kinematics, segment_transform
@@ -50,18 +51,13 @@ def _robot(spec: object) -> Robot:
 
 
 # Independent transcription of the document's forward kinematics.
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _ry(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+def _rotation(phi: float, theta: float) -> np.ndarray:
+    """``Rz(phi) Ry(theta) Rz(-phi)`` (intrinsic z-y-z angles)."""
+    return Rotation.from_euler("ZYZ", [phi, theta, -phi]).as_matrix()
 
 
 def _segment(length: float, phi: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-    rotation = _rz(phi) @ _ry(theta) @ _rz(-phi)
+    rotation = _rotation(phi, theta)
     if theta == 0.0:
         return rotation, np.array([0.0, 0.0, length])
     p = (length / theta) * np.array(
@@ -112,7 +108,7 @@ def test_corrected_entry_is_the_rotation_and_the_printed_one_is_not():
     """Entry (2, 2) s²phi c theta + c²phi: the printed c²phi c theta + c²phi is not a rotation."""
     phi, theta = 1.5, 1.2  # segment 2 of the sim3 example
     rotation = segment_transform(80.0, phi, theta)[:3, :3]
-    np.testing.assert_allclose(rotation, _rz(phi) @ _ry(theta) @ _rz(-phi), atol=1e-15)
+    np.testing.assert_allclose(rotation, _rotation(phi, theta), atol=1e-15)
     cp, sp, ct = math.cos(phi), math.sin(phi), math.cos(theta)
     assert rotation[1, 1] == pytest.approx(sp * sp * ct + cp * cp, abs=1e-15)
     printed = rotation.copy()
