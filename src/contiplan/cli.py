@@ -12,10 +12,10 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
-from pathlib import Path as FilePath
 
 from contiplan import __version__
 from contiplan.errors import ContiplanError, InvalidInputError, PlannerError
+from contiplan.safe_io import check_output_dir, check_output_file
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,9 +65,12 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from contiplan.paths.path import load_path
     from contiplan.planners.registry import make_planner, planner_class
 
+    check_output_file(args.out, "result file")
     robot = load_robot(args.robot)
     planner_class(args.planner)  # unknown names fail before any work
     params: dict[str, object] = dict(_parse_param(text) for text in args.param)
+    if "iv" in params:
+        raise PlannerError("give the IV with --iv kL,theta_rot,theta_y, not --param iv=...")
     if args.iv is not None:
         if args.planner != "pahf":
             raise PlannerError(f"--iv applies to the pahf planner only, not {args.planner!r}")
@@ -110,8 +113,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from contiplan.experiments.tables import markdown_table
     from contiplan.io import atomic_write_text, write_result
 
+    out = check_output_dir(args.out)
     results = run_demo(args.planner, args.step)
-    out = FilePath(args.out)
     for name, result in results.items():
         write_result(out / f"{name}.json", result)
     table = markdown_table(summary_rows(results))
@@ -125,6 +128,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from contiplan.experiments.registry import reproduce
 
+    check_output_dir(args.out)
     print(reproduce(args.name, args.out, progress=sys.stderr.isatty()))
     return 0
 
@@ -150,6 +154,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from contiplan.learning.training import TrainingOptions, train_model
 
+    check_output_file(args.out, "model file")
     options = TrainingOptions(output=args.output)
     model = train_model(args.data, args.out, options=options, seed=args.seed)
     print(model.summary())
@@ -165,9 +170,12 @@ def _cmd_evaluate_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from contiplan.viz._deps import check_dpi
     from contiplan.viz.figures import plot_result
     from contiplan.viz.run import load_run
 
+    check_output_file(args.out, "figure file")
+    check_dpi(args.dpi)
     run = load_run(args.result)
     out = plot_result(run, args.out, snapshots=args.snapshots, dpi=args.dpi)
     print(f"{run.label}: Error_path {run.error_mm:.3f} mm over {run.steps} steps; wrote {out}")
@@ -175,9 +183,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
+    from contiplan.viz._deps import check_dpi
     from contiplan.viz.animation import animate_result
     from contiplan.viz.run import load_run
 
+    check_output_file(args.out, "animation file")
+    check_dpi(args.dpi)
     run = load_run(args.result)
     out = animate_result(
         run, args.out, fps=args.fps, max_frames=args.max_frames, dpi=args.dpi,

@@ -1,51 +1,27 @@
-"""Reading and writing result files, atomically (a reader never sees a half-written file)."""
+"""Reading and writing result files, atomically (a reader never sees a half-written file).
+
+The file rules (output only to a regular file or a new path, inputs only from size-capped
+regular files) live in :mod:`contiplan.safe_io` and are re-exported here.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import os
-import tempfile
-from pathlib import Path
 from typing import Any
 
 from contiplan.errors import FileFormatError
 from contiplan.planners.base import RESULT_FORMAT, TrackResult
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
-
-    Missing parent folders are created. On any failure the target is left as it was.
-    """
-    target = Path(path)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(
-            dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
-        )
-    except OSError as exc:
-        raise FileFormatError(f"cannot write {target}: {exc.strerror or exc}") from None
-    try:
-        # mkstemp creates 0600 files; give the result the permissions a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, target)
-    except BaseException as exc:
-        Path(temporary).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise FileFormatError(f"cannot write {target}: {exc.strerror or exc}") from None
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write UTF-8 ``text`` to ``path`` atomically (see :func:`atomic_write_bytes`)."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+from contiplan.safe_io import (  # noqa: F401  (re-exported: the file rules live there)
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_dir,
+    check_output_file,
+    parse_json,
+    read_input_bytes,
+    read_input_text,
+)
 
 
 def _json_ready(value: Any) -> Any:
@@ -71,13 +47,7 @@ def write_result(path: str | os.PathLike, result: TrackResult) -> None:
 
 def read_result(path: str | os.PathLike) -> dict[str, Any]:
     """Read a ``contiplan.track/1`` file; raises FileFormatError for anything else."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FileFormatError(f"cannot read result file {path}: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"result file {path} is not valid JSON: {exc}") from None
+    data = parse_json(read_input_text(path, "result file"), f"result file {path}")
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT:
         found = data.get("format") if isinstance(data, dict) else None
         raise FileFormatError(

@@ -14,7 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from contiplan.errors import ConfigurationError, FileFormatError, RobotError
+from contiplan.safe_io import read_input_text
 
+# Largest segment length and radius, mm (1 km: keeps every position far from overflow).
+MAX_LENGTH_MM = 1e6
+# Most segments a robot may have (sizes of every per-segment array stay small).
+MAX_SEGMENTS = 64
 _SEGMENT_KEYS = {"length_min", "length_max", "theta_max", "radius"}
 
 
@@ -57,6 +62,8 @@ class Segment:
             raise RobotError(f"theta_max must be in (0, 2*pi] rad, got {self.theta_max}")
         if self.radius < 0:
             raise RobotError(f"radius must be non-negative, got {self.radius} mm")
+        if max(self.length_max, self.radius) > MAX_LENGTH_MM:
+            raise RobotError(f"lengths and radius must be at most {MAX_LENGTH_MM:g} mm")
 
 
 @dataclass(frozen=True)
@@ -76,6 +83,8 @@ class Robot:
         segments = tuple(self.segments)
         if not segments:
             raise RobotError("a robot needs at least one segment")
+        if len(segments) > MAX_SEGMENTS:
+            raise RobotError(f"a robot has at most {MAX_SEGMENTS} segments, got {len(segments)}")
         if not all(isinstance(s, Segment) for s in segments):
             raise RobotError("segments must be Segment objects")
         object.__setattr__(self, "segments", segments)
@@ -196,17 +205,23 @@ def robot_from_toml(path: str | Path) -> Robot:
         RobotError: The tables are missing, have unknown keys, or give invalid limits.
     """
     path = Path(path)
+    text = read_input_text(path, "robot file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FileFormatError(f"cannot read robot file {path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise FileFormatError(f"robot file {path} is not valid TOML: {exc}") from None
     tables = data.get("segment")
     if not isinstance(tables, list) or not tables:
         raise RobotError(f"robot file {path} has no [[segment]] tables")
+    if len(tables) > MAX_SEGMENTS:
+        raise RobotError(f"robot file {path} has {len(tables)} segments, at most {MAX_SEGMENTS}")
     segments = []
     for index, table in enumerate(tables, start=1):
+        if not isinstance(table, dict):
+            raise RobotError(
+                f"robot file {path}, segment {index}: expected a [[segment]] table with "
+                f"length_min and length_max, got {table!r}"
+            )
         unknown = set(table) - _SEGMENT_KEYS
         if unknown:
             raise RobotError(

@@ -48,6 +48,8 @@ from contiplan.learning.sampling import DATASET_STREAM, PathRanges, sample_paths
 from contiplan.learning.tracking import grid_errors
 from contiplan.metrics import SAMPLES_PER_SEGMENT
 from contiplan.paths.path import DEFAULT_STEP_MM, Path, check_step
+from contiplan.safe_io import NpzCheck
+from contiplan.safe_io import read_npz as safe_read_npz
 
 DATASET_FORMAT = "contiplan.ivdataset/1"
 CHUNK_PATHS = 16
@@ -162,26 +164,15 @@ def npz_bytes(arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> bytes:
     return buffer.getvalue()
 
 
-def read_npz(path: str | os.PathLike, what: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Arrays and metadata of an ``.npz`` written by :func:`npz_bytes`; FileFormatError else."""
-    path = FilePath(path)
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-    except FileNotFoundError:
-        raise FileFormatError(f"cannot read {what} {path}: no such file") from None
-    except OSError as exc:
-        raise FileFormatError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
-    except (ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise FileFormatError(f"{what} {path} is corrupted or not an .npz file ({exc})") from None
-    try:
-        text = arrays.pop("metadata")
-        metadata = json.loads(str(text.reshape(-1)[0])) if text.size == 1 else None
-    except (KeyError, ValueError, IndexError):
-        raise FileFormatError(f"{what} {path} has no contiplan metadata") from None
-    if not isinstance(metadata, dict):
-        raise FileFormatError(f"{what} {path} has no contiplan metadata")
-    return arrays, metadata
+def read_npz(
+    path: str | os.PathLike, what: str, check: NpzCheck | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Arrays and metadata of an ``.npz`` written by :func:`npz_bytes`; FileFormatError else.
+
+    Every size is checked from the ``.npy`` headers before loading (see
+    :func:`contiplan.safe_io.read_npz`); ``check`` compares the headers with the metadata.
+    """
+    return safe_read_npz(path, what, check)
 
 
 @dataclass(frozen=True)

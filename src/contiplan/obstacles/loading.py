@@ -29,6 +29,7 @@ Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not 
 
 from __future__ import annotations
 
+import io
 import math
 import tomllib
 from pathlib import Path
@@ -37,6 +38,7 @@ import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError, SceneError
 from contiplan.obstacles.scene import Box, Capsule, Mesh, Obstacle, Scene, Sphere, check_point
+from contiplan.safe_io import read_input_bytes, read_input_text
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
@@ -82,10 +84,9 @@ def load_mesh(
         ) from None
     path = Path(path)
     label = name or path.name
-    if not path.is_file():
-        raise FileFormatError(f"cannot read mesh file {path}: no such file")
+    data = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
     try:
-        loaded = trimesh.load(str(path), force="mesh")
+        loaded = trimesh.load(io.BytesIO(data), file_type=path.suffix.lstrip("."), force="mesh")
     except Exception as exc:  # trimesh raises many kinds of errors for bad files
         raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
     faces = getattr(loaded, "faces", None)
@@ -172,15 +173,10 @@ def load_scene(spec: str | Path | Scene) -> Scene:
     path = Path(spec)
     if not path.exists() and str(spec) in shipped_scene_names():
         path = shipped_scene_path(str(spec))
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"cannot read scene file {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"scene file {path} is not a text file") from None
+    text = read_input_text(path, "scene file")
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise FileFormatError(f"scene file {path} is not valid TOML: {exc}") from None
     try:
         return scene_from_dict(data, path.parent, path.stem)

@@ -15,10 +15,15 @@ import numpy as np
 from contiplan.errors import FileFormatError, PathError
 from contiplan.kinematics.pcc import chain_step_kernel, segment_local_kernel
 from contiplan.kinematics.robot import Robot
+from contiplan.safe_io import read_input_text
 
 # A polyline's first vertex must be this close to the initial tip (mm).
 START_TOLERANCE_MM = 1e-3
 DEFAULT_STEP_MM = 2.0
+# Most points a resampled path may have (checked before they are allocated; 1e6 points are
+# 1 km at 1 mm) and the largest coordinate or PCC length accepted, mm.
+MAX_PATH_POINTS = 1_000_000
+MAX_COORDINATE_MM = 1e6
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -102,8 +107,10 @@ class Path:
         vertices = np.array(vertices, dtype=float)
         if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) < 2:
             raise PathError("a polyline needs at least two points of three coordinates each")
-        if not np.all(np.isfinite(vertices)):
-            raise PathError("polyline points must be finite numbers")
+        if not np.all(np.abs(vertices) <= MAX_COORDINATE_MM):  # NaN fails too
+            raise PathError(
+                f"polyline points must be finite and at most {MAX_COORDINATE_MM:g} mm in size"
+            )
         step = check_step(step_mm)
         start = _initial_tip_frame(robot)[:3, 3]
         offset = float(np.linalg.norm(vertices[0] - start))
@@ -135,6 +142,8 @@ def check_pcc_params(params: object) -> np.ndarray:
         )
     if not np.all(np.isfinite(values)):
         raise PathError("PCC path parameters must be finite (no NaN or inf)")
+    if np.any(np.abs(values) > MAX_COORDINATE_MM):
+        raise PathError(f"PCC path parameters must be at most {MAX_COORDINATE_MM:g} in size")
     m = values.size // 3
     if np.any(values[:m] < 0):
         raise PathError("PCC path lengths must be non-negative")
@@ -174,8 +183,18 @@ def _sample_pcc(params: np.ndarray, start_frame: np.ndarray, step: float) -> np.
 
 
 def _stations(total: float, step: float) -> np.ndarray:
-    """Arc lengths ``step, 2 step, ...`` up to ``total``, ending exactly at ``total``."""
-    count = math.floor(total / step + 1e-9)
+    """Arc lengths ``step, 2 step, ...`` up to ``total``, ending exactly at ``total``.
+
+    Raises:
+        PathError: More than :data:`MAX_PATH_POINTS` points (checked before allocating).
+    """
+    ratio = total / step
+    if not ratio < MAX_PATH_POINTS:
+        raise PathError(
+            f"a {total:.6g} mm path at a {step:g} mm step has more than {MAX_PATH_POINTS} "
+            "points; use a larger --step"
+        )
+    count = math.floor(ratio + 1e-9)
     stations = step * np.arange(1, count + 1)
     if count == 0 or total - stations[-1] > 1e-9 * max(1.0, total):
         stations = np.append(stations, total)
@@ -207,12 +226,7 @@ def read_polyline_csv(path: str | FilePath) -> np.ndarray:
     Blank lines and lines starting with ``#`` are skipped; one header line of names is allowed.
     """
     path = FilePath(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"cannot read path file {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"path file {path} is not a text file") from None
+    text = read_input_text(path, "path file")
     rows = []
     for number, line in enumerate(text.splitlines(), start=1):
         line = line.strip()
@@ -231,8 +245,11 @@ def read_polyline_csv(path: str | FilePath) -> np.ndarray:
             raise FileFormatError(
                 f"path file {path}, line {number}: not numbers: {line!r}"
             ) from None
-        if not all(math.isfinite(v) for v in rows[-1]):
-            raise FileFormatError(f"path file {path}, line {number}: non-finite coordinate")
+        if not all(abs(v) <= MAX_COORDINATE_MM for v in rows[-1]):  # NaN fails too
+            raise FileFormatError(
+                f"path file {path}, line {number}: coordinates must be finite and at most "
+                f"{MAX_COORDINATE_MM:g} mm in size"
+            )
     if len(rows) < 2:
         raise FileFormatError(f"path file {path} needs at least two points")
     return np.array(rows)

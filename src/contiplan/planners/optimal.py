@@ -50,7 +50,7 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import check_integer
+from contiplan.planners.options import MAX_SEED, check_integer
 from contiplan.planners.registry import register
 
 DEFAULT_STARTS = 4
@@ -225,7 +225,7 @@ class Optimal(Planner):
         scene: object = None,
     ) -> None:
         self.starts = check_integer(starts, "starts", 1)
-        self.seed = check_integer(seed, "seed", 0)
+        self.seed = check_integer(seed, "seed", 0, MAX_SEED)
         self.max_iterations = check_integer(max_iterations, "max_iterations", 1)
         self.samples_per_segment = check_integer(samples_per_segment, "samples_per_segment", 2)
         self._work_r = np.empty((3, 3))

@@ -21,6 +21,10 @@ from contiplan.planners.base import JointStatePlanner, StepResult, describe_limi
 
 # A value this close to a bound counts as sitting on it (mm or rad).
 BOUND_SLACK = 1e-9
+# Largest count option (particles, iterations, starts, samples...): sizes are bounded before
+# anything is allocated. Seeds may be any 63-bit integer.
+MAX_COUNT = 1_000_000
+MAX_SEED = 2**63 - 1
 
 
 def check_positive(value: object, name: str) -> float:
@@ -43,17 +47,19 @@ def check_nonnegative(value: object, name: str) -> float:
     return number
 
 
-def check_integer(value: object, name: str, minimum: int) -> int:
-    """An integer (not a float, not a bool) >= ``minimum`` (e.g. ``particles``, ``seed``)."""
+def check_integer(value: object, name: str, minimum: int, maximum: int = MAX_COUNT) -> int:
+    """An integer (not a float, not a bool) in ``[minimum, maximum]`` (e.g. ``particles``)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise PlannerError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise PlannerError(f"{name} must be at least {minimum}, got {value}")
+    if value > maximum:
+        raise PlannerError(f"{name} must be at most {maximum}, got {value}")
     return int(value)
 
 
 def check_count(value: object, name: str) -> int:
-    """An integer >= 1 (e.g. ``max_iterations``); integral floats such as ``50.0`` are accepted."""
+    """An integer in 1..MAX_COUNT (e.g. ``max_iterations``); integral floats (``50.0``) too."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise PlannerError(f"{name} must be a whole number, got {value!r}")
     if isinstance(value, numbers.Integral):
@@ -65,6 +71,8 @@ def check_count(value: object, name: str) -> int:
         count = int(number)
     if count < 1:
         raise PlannerError(f"{name} must be at least 1, got {value!r}")
+    if count > MAX_COUNT:
+        raise PlannerError(f"{name} must be at most {MAX_COUNT}, got {value!r}")
     return count
 
 

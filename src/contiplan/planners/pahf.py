@@ -29,6 +29,10 @@ from contiplan.planners.registry import register
 DEFAULT_IV = (8.0, math.pi, 5 * math.pi / 8)
 
 _TINY = 1e-12
+# Largest k_L and IV angle (rad) accepted: far beyond any useful IV (the grid stops at k_L =
+# 150), small enough that the auxiliary points stay far from overflow.
+MAX_K_L = 1e6
+MAX_IV_ANGLE = 1e3
 
 
 @njit(cache=True)
@@ -103,8 +107,13 @@ def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
-    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``k_L >= 0``."""
+    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``0 <= k_L <= MAX_K_L``.
+
+    The angles (rad) are at most :data:`MAX_IV_ANGLE` in size.
+    """
     try:
+        if isinstance(iv, str | bytes):
+            raise TypeError("a string is not an IV")
         values = tuple(float(v) for v in iv)  # type: ignore[union-attr]
     except (TypeError, ValueError):
         raise PlannerError(
@@ -114,8 +123,10 @@ def check_iv(iv: object) -> tuple[float, float, float]:
         raise PlannerError(f"IV must be three numbers k_L, theta_rot, theta_y; got {len(values)}")
     if not all(math.isfinite(v) for v in values):
         raise PlannerError("IV values must be finite")
-    if values[0] < 0:
-        raise PlannerError(f"k_L must be non-negative, got {values[0]}")
+    if not 0 <= values[0] <= MAX_K_L:
+        raise PlannerError(f"k_L must be in [0, {MAX_K_L:g}], got {values[0]:g}")
+    if max(abs(values[1]), abs(values[2])) > MAX_IV_ANGLE:
+        raise PlannerError(f"IV angles must be at most {MAX_IV_ANGLE:g} rad in size")
     return values  # type: ignore[return-value]
 
 

@@ -40,7 +40,7 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import check_integer
+from contiplan.planners.options import MAX_SEED, check_integer
 from contiplan.planners.registry import register
 
 DEFAULT_PARTICLES = 30
@@ -50,6 +50,8 @@ DEFAULT_C1 = 1.49618
 DEFAULT_C2 = 1.49618
 DEFAULT_SPREAD_MM = 1.0
 DEFAULT_SPREAD_RAD = 0.03
+# Most memory the random numbers of one step may take, bytes.
+MAX_STEP_BYTES = 1 << 30
 
 # Score of a particle whose projected last segment had to be clamped (plus its tip error).
 _INFEASIBLE = 1e12
@@ -214,13 +216,21 @@ class PSO(Planner):
     ) -> None:
         self.particles = check_integer(particles, "particles", 1)
         self.iterations = check_integer(iterations, "iterations", 0)
-        self.seed = check_integer(seed, "seed", 0)
+        self.seed = check_integer(seed, "seed", 0, MAX_SEED)
         self.inertia = _check_real(inertia, "inertia")
         self.c1 = _check_real(c1, "c1")
         self.c2 = _check_real(c2, "c2")
         self.spread_mm = _check_real(spread_mm, "spread_mm", positive=True)
         self.spread_rad = _check_real(spread_rad, "spread_rad", positive=True)
         self.samples_per_segment = check_integer(samples_per_segment, "samples_per_segment", 2)
+        # the random numbers of one step: 2 x iterations x particles x 3(n-1) floats
+        random_bytes = 16 * self.iterations * self.particles * 3 * (robot.n - 1)
+        if random_bytes > MAX_STEP_BYTES:
+            raise PlannerError(
+                f"particles x iterations = {self.particles * self.iterations} needs "
+                f"{random_bytes / 2**30:.1f} GiB of random numbers per step, at most "
+                f"{MAX_STEP_BYTES / 2**30:g} GiB"
+            )
         self._length_min = robot.length_min
         self._length_max = robot.length_max
         self._theta_max = robot.theta_max

@@ -6,12 +6,26 @@ Figures are made as ``matplotlib.figure.Figure`` objects on an Agg canvas, never
 
 from __future__ import annotations
 
+import math
+import numbers
 from types import ModuleType
 from typing import Any
 
-from contiplan.errors import MissingDependencyError
+from contiplan.errors import InvalidInputError, MissingDependencyError
 
 _HINT = "install the viz extra: pip install 'contiplan[viz]'"
+# Resolutions accepted, dots per inch (600 dpi keeps the largest figure under 100 Mpixel).
+DPI_RANGE = (10.0, 600.0)
+
+
+def check_dpi(dpi: object) -> float:
+    """A resolution in :data:`DPI_RANGE` (dots per inch); InvalidInputError otherwise."""
+    low, high = DPI_RANGE
+    if isinstance(dpi, bool) or not isinstance(dpi, numbers.Real) or not math.isfinite(dpi):
+        raise InvalidInputError(f"dpi must be a finite number in [{low:g}, {high:g}], got {dpi!r}")
+    if not low <= dpi <= high:
+        raise InvalidInputError(f"dpi must be in [{low:g}, {high:g}], got {dpi:g}")
+    return float(dpi)
 
 
 def require_matplotlib() -> ModuleType:
@@ -24,7 +38,8 @@ def require_matplotlib() -> ModuleType:
 
 
 def new_figure(width_in: float, height_in: float, dpi: float = 100.0) -> Any:
-    """A fresh ``Figure`` (width x height inches) attached to an Agg canvas."""
+    """A fresh ``Figure`` (width x height inches) attached to an Agg canvas; dpi is checked."""
+    dpi = check_dpi(dpi)
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

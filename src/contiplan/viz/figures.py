@@ -20,7 +20,7 @@ import numpy as np
 
 from contiplan.errors import InvalidInputError
 from contiplan.io import atomic_write_bytes
-from contiplan.viz._deps import new_figure
+from contiplan.viz._deps import check_dpi, new_figure
 from contiplan.viz.geometry import deviation_ribbon, shape_mesh, shape_outline_xy
 from contiplan.viz.run import RunData
 from contiplan.viz.shapes import shapes_bounds
@@ -384,7 +384,7 @@ def figure_bytes(figure: Any, fmt: str = "png", dpi: float | None = None) -> byt
         choices = ", ".join("." + f for f in IMAGE_FORMATS)
         raise InvalidInputError(f"cannot write a .{fmt} figure: choose one of {choices}")
     buffer = io.BytesIO()
-    figure.savefig(buffer, format=fmt, dpi=dpi)
+    figure.savefig(buffer, format=fmt, dpi=None if dpi is None else check_dpi(dpi))
     return buffer.getvalue()
 
 
