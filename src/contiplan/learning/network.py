@@ -25,13 +25,15 @@ growth budget), standardised. Two kinds of output (``metadata["output"]``):
 
 A model file is one ``.npz`` (``allow_pickle=False``): arrays ``W0, b0, W1, b1, ...``,
 ``x_mean, x_scale, y_mean, y_scale`` and a JSON ``metadata`` string with the format tag, robot,
-grid, scaling constants, activation, training figures, version and a SHA-256 of the arrays.
+grid, scaling constants, activation, training figures, version and a SHA-256 of the arrays
+and of the rest of the metadata (:func:`model_digest`): editing any of them is detected.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import math
 import os
 from dataclasses import dataclass
@@ -40,15 +42,20 @@ from typing import Any
 
 import numpy as np
 
-from contiplan.errors import FileFormatError, ModelError
+from contiplan.errors import ContiplanError, FileFormatError, ModelError
 from contiplan.kinematics.robot import Robot
-from contiplan.learning.dataset import npz_bytes, read_npz
+from contiplan.learning.dataset import npz_bytes, read_npz, robot_from_dict
 from contiplan.learning.grid import IVGrid, iv_from_offset, mirror_permutation, offset_from_iv
+from contiplan.paths.path import check_step
+from contiplan.safe_io import ArrayHeader
 
 MODEL_FORMAT = "contiplan.ivmodel/1"
 ACTIVATIONS = ("tanh", "relu")
 OUTPUTS = ("grid_scores", "offset")
 _LIMIT_TOLERANCE = 1e-9
+# Bounds on a model file's layers (checked from the .npy headers before loading).
+MAX_LAYERS = 16
+MAX_WIDTH = 4096
 
 
 def growth_mm(robot_limits: dict[str, Any]) -> float:
@@ -99,13 +106,93 @@ def decode_iv(v: np.ndarray, mirrored: np.ndarray, k_0: float, k_max: float) -> 
 
 
 def _arrays_digest(arrays: dict[str, np.ndarray]) -> str:
+    """The old checksum (contiplan 0.1 before metadata was covered): arrays only."""
     digest = hashlib.sha256()
+    _update_with_arrays(digest, arrays)
+    return digest.hexdigest()
+
+
+def _update_with_arrays(digest: Any, arrays: dict[str, np.ndarray]) -> None:
     for name in sorted(arrays):
         array = np.ascontiguousarray(arrays[name], dtype=float)
         digest.update(name.encode())
         digest.update(str(array.shape).encode())
         digest.update(array.tobytes())
+
+
+def model_digest(arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> str:
+    """SHA-256 over the arrays and the metadata (all of it but the ``sha256`` entry).
+
+    The metadata enters as canonical JSON (sorted keys, no spaces), so editing the activation,
+    the robot, the grid or any other entry changes the digest as surely as editing a weight.
+    """
+    digest = hashlib.sha256(b"contiplan.ivmodel digest 2\n")
+    _update_with_arrays(digest, arrays)
+    covered = {key: value for key, value in metadata.items() if key != "sha256"}
+    digest.update(json.dumps(covered, sort_keys=True, separators=(",", ":")).encode())
     return digest.hexdigest()
+
+
+def check_model_metadata(metadata: dict[str, Any]) -> None:
+    """Refuse metadata a model cannot run with: robot, grid, step, output kind, activation, k_0.
+
+    Raises:
+        ModelError: An entry is missing, of the wrong type or out of range.
+    """
+    missing = [key for key in ("robot", "grid", "step_mm", "output", "activation")
+               if key not in metadata]  # fmt: skip
+    if missing:
+        raise ModelError(f"metadata lacks {', '.join(missing)}")
+    robot = metadata["robot"]
+    if not isinstance(robot, dict) or not isinstance(robot.get("name", ""), str):
+        raise ModelError(f"metadata robot must be a robot description, got {robot!r:.60}")
+    try:
+        robot_from_dict(robot)
+        IVGrid.from_dict(metadata["grid"])
+        check_step(metadata["step_mm"])
+    except (ContiplanError, TypeError, ValueError) as exc:
+        raise ModelError(f"metadata: {exc}") from None
+    if metadata["output"] not in OUTPUTS:
+        raise ModelError(f"unknown model output kind {metadata['output']!r:.60}")
+    if metadata["activation"] not in ACTIVATIONS:
+        raise ModelError(f"unknown activation {metadata['activation']!r:.60}")
+    if metadata["output"] == "offset":
+        k_0 = metadata.get("k_0")
+        if not (isinstance(k_0, int | float) and not isinstance(k_0, bool)
+                and math.isfinite(k_0) and k_0 > 0):  # fmt: skip
+            raise ModelError(f"metadata k_0 must be a positive number, got {k_0!r:.60}")
+
+
+def check_model_headers(headers: dict[str, ArrayHeader], metadata: dict[str, Any]) -> None:
+    """Refuse arrays whose shapes (from the ``.npy`` headers) do not fit the metadata.
+
+    Called before any array is loaded: exactly ``W0..W{L-1}``, ``b0..`` (1 <= L <=
+    :data:`MAX_LAYERS`), float64 layers that chain from 6 inputs through at most
+    :data:`MAX_WIDTH` units to the output width of the metadata (3, or the grid size), and
+    scaling vectors of 6 and of the output width.
+    """
+    check_model_metadata(metadata)
+    layers = sum(1 for name in headers if name.startswith("W"))
+    width_out = 3 if metadata["output"] == "offset" else IVGrid.from_dict(metadata["grid"]).size
+    expected_names = {"x_mean", "x_scale", "y_mean", "y_scale",
+                      *(f"{p}{i}" for p in "Wb" for i in range(layers))}  # fmt: skip
+    if not 1 <= layers <= MAX_LAYERS or set(headers) != expected_names:
+        raise ModelError(f"unexpected arrays {sorted(headers)[:12]}")
+    if any(header.dtype != np.float64 for header in headers.values()):
+        raise ModelError("model arrays must be float64")
+    width = 6
+    for i in range(layers):
+        w, b = headers[f"W{i}"].shape, headers[f"b{i}"].shape
+        last = i == layers - 1
+        if len(w) != 2 or w[0] != width or b != (w[1],) or (last and w[1] != width_out):
+            raise ModelError(f"layer {i} has shape {w}, bias {b}; the layers do not chain")
+        if not last and not 1 <= w[1] <= MAX_WIDTH:
+            raise ModelError(f"layer {i} has {w[1]} units, at most {MAX_WIDTH}")
+        width = w[1]
+    for name, size in (("x_mean", 6), ("x_scale", 6), ("y_mean", width_out),
+                       ("y_scale", width_out)):  # fmt: skip
+        if headers[name].shape != (size,):
+            raise ModelError(f"{name} has shape {headers[name].shape}, expected ({size},)")
 
 
 @dataclass(frozen=True)
@@ -138,18 +225,16 @@ class IVModel:
             if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
                 raise ModelError("the model's layer shapes do not chain")
             width = w.shape[1]
-        output = self.metadata.get("output")
-        if output not in OUTPUTS:
-            raise ModelError(f"unknown model output kind {output!r}")
-        expected = 3 if output == "offset" else self.grid.size
+        check_model_metadata(self.metadata)
+        expected = 3 if self.metadata["output"] == "offset" else self.grid.size
         if width != expected:
             raise ModelError(f"the model's last layer must have {expected} outputs, has {width}")
-        if self.metadata.get("activation") not in ACTIVATIONS:
-            raise ModelError(f"unknown activation {self.metadata.get('activation')!r}")
         for array in (*self.weights, *self.biases, self.x_mean, self.x_scale, self.y_mean,
                       self.y_scale):  # fmt: skip
             if not np.all(np.isfinite(array)):
                 raise ModelError("the model has non-finite numbers")
+        if not (np.all(self.x_scale != 0) and np.all(self.y_scale != 0)):
+            raise ModelError("the model's scales must be non-zero")
 
     @property
     def robot_signature(self) -> dict[str, Any]:
@@ -229,7 +314,8 @@ class IVModel:
     def to_bytes(self) -> bytes:
         """The model file's bytes (deterministic)."""
         arrays = self.arrays()
-        metadata = {**self.metadata, "format": MODEL_FORMAT, "sha256": _arrays_digest(arrays)}
+        metadata = {**self.metadata, "format": MODEL_FORMAT}
+        metadata["sha256"] = model_digest(arrays, metadata)
         return npz_bytes(arrays, metadata)
 
     def save(self, path: str | os.PathLike) -> None:
@@ -263,33 +349,41 @@ def load_model(path: str | os.PathLike, robot: Robot | None = None) -> IVModel:
         ModelError: Missing, truncated, corrupted or foreign file, or a model for another robot.
     """
     path = FilePath(path)
+
+    def check(headers: dict[str, ArrayHeader], metadata: dict[str, Any]) -> None:
+        if metadata.get("format") != MODEL_FORMAT:
+            raise ModelError(
+                f"{path} is not a contiplan IV model (format {metadata.get('format')!r:.60})"
+            )
+        try:
+            check_model_headers(headers, metadata)
+        except ModelError as exc:
+            raise ModelError(f"model file {path} is malformed: {exc}") from None
+
     try:
-        arrays, metadata = read_npz(path, "model file")
+        arrays, metadata = read_npz(path, "model file", check)
     except ModelError:
         raise
     except FileFormatError as exc:
         raise ModelError(str(exc)) from None
-    if metadata.get("format") != MODEL_FORMAT:
-        raise ModelError(f"{path} is not a contiplan IV model (format {metadata.get('format')!r})")
-    if metadata.get("sha256") != _arrays_digest(arrays):
-        raise ModelError(f"model file {path} is corrupted (checksum mismatch)")
-    try:
-        layers = sum(1 for name in arrays if name.startswith("W"))
-        model = IVModel(
-            weights=tuple(arrays[f"W{i}"] for i in range(layers)),
-            biases=tuple(arrays[f"b{i}"] for i in range(layers)),
-            x_mean=arrays["x_mean"],
-            x_scale=arrays["x_scale"],
-            y_mean=arrays["y_mean"],
-            y_scale=arrays["y_scale"],
-            metadata=metadata,
-        )
-        missing = [key for key in ("robot", "grid", "step_mm", "output") if key not in metadata]
-        if missing:
-            raise KeyError(", ".join(missing))
-        IVGrid.from_dict(metadata["grid"])
-    except (KeyError, ValueError, TypeError, AttributeError) as exc:
-        raise ModelError(f"model file {path} is incomplete or malformed ({exc})") from None
+    stored = metadata.get("sha256")
+    if stored != model_digest(arrays, metadata):
+        if stored == _arrays_digest(arrays):
+            raise ModelError(
+                f"model file {path} has the old checksum, which covers its arrays but not its "
+                "metadata; train it again with this version (contiplan train)"
+            )
+        raise ModelError(f"model file {path} is corrupted or edited (checksum mismatch)")
+    layers = sum(1 for name in arrays if name.startswith("W"))
+    model = IVModel(
+        weights=tuple(arrays[f"W{i}"] for i in range(layers)),
+        biases=tuple(arrays[f"b{i}"] for i in range(layers)),
+        x_mean=arrays["x_mean"],
+        x_scale=arrays["x_scale"],
+        y_mean=arrays["y_mean"],
+        y_scale=arrays["y_scale"],
+        metadata=metadata,
+    )
     if robot is not None:
         model.check_robot(robot)
     return model
