@@ -30,6 +30,10 @@ DEFAULT_THETA_ROT_COUNT = 12
 DEFAULT_THETA_Y_COUNT = 9
 
 
+# Most IVs a grid may span (the default has 1119); bounds every per-IV array.
+MAX_GRID_IVS = 100_000
+
+
 def _sorted_unique(values: object, what: str) -> tuple[float, ...]:
     try:
         array = np.array(values, dtype=float).reshape(-1)
@@ -68,6 +72,8 @@ class IVGrid:
             raise InvalidInputError("theta_rot values must lie in [0, 2*pi)")
         if theta_y[0] < 0 or theta_y[-1] > math.pi + 1e-12:
             raise InvalidInputError("theta_y values must lie in [0, pi]")
+        if len(k_l) * len(theta_rot) * len(theta_y) > MAX_GRID_IVS:
+            raise InvalidInputError(f"an IV grid has at most {MAX_GRID_IVS} IVs")
         object.__setattr__(self, "k_l", k_l)
         object.__setattr__(self, "theta_rot", theta_rot)
         object.__setattr__(self, "theta_y", theta_y)

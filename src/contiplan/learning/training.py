@@ -339,6 +339,8 @@ def train_model(
     """
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     robot_from_dict(dataset.metadata["robot"])  # a malformed robot fails before training
+    if np.isnan(np.asarray(dataset.errors, dtype=float)).any():
+        raise InvalidInputError("the dataset's errors contain NaN (an error is a number or inf)")
     options = options or TrainingOptions()
     feasible = np.flatnonzero(dataset.feasible)
     if len(feasible) < MIN_PATHS:
