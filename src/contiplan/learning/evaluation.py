@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InvalidInputError
-from contiplan.learning.dataset import robot_from_dict
+from contiplan.learning.dataset import MAX_DATASET_PATHS, robot_from_dict
 from contiplan.learning.network import IVModel, load_model
 from contiplan.learning.sampling import EVALUATION_STREAM, sample_paths
 from contiplan.learning.tracking import grid_errors
@@ -90,6 +90,8 @@ def evaluate_model(
     """Evaluate a model on ``n_paths`` fresh paths (see the module docstring)."""
     if isinstance(n_paths, bool) or int(n_paths) != n_paths or n_paths <= 0:
         raise InvalidInputError(f"the number of paths must be a positive integer, got {n_paths}")
+    if n_paths > MAX_DATASET_PATHS:
+        raise InvalidInputError(f"the number of paths must be at most {MAX_DATASET_PATHS}")
     if int(seed) != seed or seed < 0:
         raise InvalidInputError(f"the seed must be a non-negative integer, got {seed}")
     model = model if isinstance(model, IVModel) else load_model(model)

@@ -20,9 +20,14 @@ from contiplan.io import read_result
 from contiplan.kinematics.pcc import backbone_points
 from contiplan.kinematics.robot import Robot, Segment
 from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
+from contiplan.paths.path import MAX_COORDINATE_MM
 from contiplan.planners.base import RESULT_FORMAT, TrackResult
 from contiplan.viz.shapes import Shape, safe_distance_from_scene, shapes_from_scene
 
+# Slack on the robot's limits when checking a file's configurations (mm or rad), and the
+# largest phi accepted (rad; writers wrap phi to (-pi, pi]).
+CONFIG_TOLERANCE = 1e-6
+MAX_ANGLE_RAD = 1e3
 # Keys a result file may use for its obstacles (the scene itself or a list of primitives).
 _SCENE_KEYS = ("scene", "obstacles")
 
@@ -38,6 +43,21 @@ def _array(data: Mapping[str, Any], key: str, source: str, ndim: int) -> np.ndar
     if values.ndim != ndim and not (values.size == 0 and ndim == 2):
         raise FileFormatError(f"result file {source}: {key!r} must be a {ndim}-d array")
     return values
+
+
+def _check_configs(robot: Robot, configs: np.ndarray, source: str) -> None:
+    """Refuse configurations that are not finite or leave the robot's limits (phi: any angle
+    of at most :data:`MAX_ANGLE_RAD`): drawing them would overflow or fail deep in numpy."""
+    lower, upper = robot.config_bounds
+    lower = np.where(np.isfinite(lower), lower - CONFIG_TOLERANCE, -MAX_ANGLE_RAD)
+    upper = np.where(np.isfinite(upper), upper + CONFIG_TOLERANCE, MAX_ANGLE_RAD)
+    inside = (configs >= lower) & (configs <= upper)  # NaN is outside
+    if not np.all(inside):
+        step, entry = np.argwhere(~inside)[0]
+        raise FileFormatError(
+            f"result file {source}: configuration {step} entry {entry} = "
+            f"{configs[step, entry]:g} is not finite or outside the robot's limits"
+        )
 
 
 def _optional_float(value: object) -> float | None:
@@ -126,8 +146,12 @@ class RunData:
                 raise FileFormatError(
                     f"result file {self.source}: {name} has {values.size} values for {k} steps"
                 )
-        if not np.all(np.isfinite(self.configs)) or not np.all(np.isfinite(self.path_points)):
-            raise FileFormatError(f"result file {self.source}: configs or path_points not finite")
+        if not np.all(np.abs(self.path_points) <= MAX_COORDINATE_MM):  # NaN fails too
+            raise FileFormatError(
+                f"result file {self.source}: path_points must be finite and at most "
+                f"{MAX_COORDINATE_MM:g} mm in size"
+            )
+        _check_configs(self.robot, self.configs, self.source)
         if not self.label:
             object.__setattr__(self, "label", describe_planner(self.planner, self.params))
         track, start = reference_track(self.configs[0], self.path_points, SAMPLES_PER_SEGMENT)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import FileFormatError
+from contiplan.paths.path import MAX_COORDINATE_MM
 
 
 def _vector(value: object, what: str) -> np.ndarray:
@@ -24,18 +25,20 @@ def _vector(value: object, what: str) -> np.ndarray:
         vector = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise FileFormatError(f"{what} must be three numbers, got {value!r}") from None
-    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
-        raise FileFormatError(f"{what} must be three finite numbers, got {value!r}")
+    if vector.shape != (3,) or not np.all(np.abs(vector) <= MAX_COORDINATE_MM):
+        raise FileFormatError(
+            f"{what} must be three numbers of at most {MAX_COORDINATE_MM:g} mm, got {value!r:.60}"
+        )
     vector.setflags(write=False)
     return vector
 
 
 def _length(value: object, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise FileFormatError(f"{what} must be a number, got {value!r}")
+        raise FileFormatError(f"{what} must be a number, got {value!r:.60}")
     number = float(value)
-    if not math.isfinite(number) or number < 0:
-        raise FileFormatError(f"{what} must be a finite non-negative number, got {value!r}")
+    if not 0 <= number <= MAX_COORDINATE_MM:
+        raise FileFormatError(f"{what} must be in [0, {MAX_COORDINATE_MM:g}] mm, got {value!r}")
     return number
 
 
