@@ -74,6 +74,8 @@ def _describe_mode(mode: int) -> str:
         return "a socket"
     if stat.S_ISLNK(mode):
         return "a symbolic link"
+    if stat.S_ISREG(mode):
+        return "a regular file"
     return "not a regular file"
 
 
@@ -351,7 +353,10 @@ def read_npz(
                     with archive.open(member) as handle:
                         headers[name] = _npy_header(handle, member, what)
                 if check is not None:
-                    check(headers, metadata)
+                    try:
+                        check(headers, metadata)
+                    except (FileFormatError, InvalidInputError) as exc:
+                        raise FileFormatError(f"{what}: {exc}") from None
                 arrays = {}
                 for name, member in members.items():
                     with archive.open(member) as handle:

@@ -81,6 +81,8 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 def robot_from_dict(data: dict[str, Any], name: str = "robot") -> Robot:
     """A robot from ``Robot.to_dict()`` output (as stored in dataset and model metadata)."""
+    if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
+        raise FileFormatError(f"not a robot description: {data!r:.60}")
     try:
         segments = tuple(Segment(**segment) for segment in data["segments"])
     except (KeyError, TypeError) as exc:

@@ -352,13 +352,8 @@ def load_model(path: str | os.PathLike, robot: Robot | None = None) -> IVModel:
 
     def check(headers: dict[str, ArrayHeader], metadata: dict[str, Any]) -> None:
         if metadata.get("format") != MODEL_FORMAT:
-            raise ModelError(
-                f"{path} is not a contiplan IV model (format {metadata.get('format')!r:.60})"
-            )
-        try:
-            check_model_headers(headers, metadata)
-        except ModelError as exc:
-            raise ModelError(f"model file {path} is malformed: {exc}") from None
+            raise ModelError(f"not a contiplan IV model (format {metadata.get('format')!r:.60})")
+        check_model_headers(headers, metadata)
 
     try:
         arrays, metadata = read_npz(path, "model file", check)
@@ -375,15 +370,18 @@ def load_model(path: str | os.PathLike, robot: Robot | None = None) -> IVModel:
             )
         raise ModelError(f"model file {path} is corrupted or edited (checksum mismatch)")
     layers = sum(1 for name in arrays if name.startswith("W"))
-    model = IVModel(
-        weights=tuple(arrays[f"W{i}"] for i in range(layers)),
-        biases=tuple(arrays[f"b{i}"] for i in range(layers)),
-        x_mean=arrays["x_mean"],
-        x_scale=arrays["x_scale"],
-        y_mean=arrays["y_mean"],
-        y_scale=arrays["y_scale"],
-        metadata=metadata,
-    )
+    try:
+        model = IVModel(
+            weights=tuple(arrays[f"W{i}"] for i in range(layers)),
+            biases=tuple(arrays[f"b{i}"] for i in range(layers)),
+            x_mean=arrays["x_mean"],
+            x_scale=arrays["x_scale"],
+            y_mean=arrays["y_mean"],
+            y_scale=arrays["y_scale"],
+            metadata=metadata,
+        )
+    except ModelError as exc:
+        raise ModelError(f"model file {path}: {exc}") from None
     if robot is not None:
         model.check_robot(robot)
     return model

@@ -188,7 +188,7 @@ def _stations(total: float, step: float) -> np.ndarray:
     Raises:
         PathError: More than :data:`MAX_PATH_POINTS` points (checked before allocating).
     """
-    ratio = total / step
+    ratio = float(total) / step  # a Python float: inf, not a numpy overflow warning
     if not ratio < MAX_PATH_POINTS:
         raise PathError(
             f"a {total:.6g} mm path at a {step:g} mm step has more than {MAX_PATH_POINTS} "
