@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from contiplan import __version__
-from contiplan.errors import ContiplanError, InvalidInputError, PlannerError
+from contiplan.errors import ContiplanError, InvalidInputError, PlannerError, one_line
 from contiplan.safe_io import check_output_dir, check_output_file
 
 
@@ -22,10 +22,12 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def _parse_numbers(text: str, count: int, what: str) -> list[float]:
+    if not isinstance(text, str):  # argparse turns a value of "--" into a list
+        raise InvalidInputError(f"{what} must be {count} comma-separated numbers")
     fields = [f.strip() for f in text.split(",")]
     try:
         values = [float(f) for f in fields]
@@ -42,6 +44,8 @@ def _parse_numbers(text: str, count: int, what: str) -> list[float]:
 
 def _parse_param(text: str) -> tuple[str, object]:
     """``KEY=VALUE`` with VALUE an int, a float, true/false or a word."""
+    if not isinstance(text, str):  # argparse turns a value of "--" into a list
+        raise InvalidInputError("--param must be KEY=VALUE")
     key, sep, value = text.partition("=")
     if not sep or not key.strip().isidentifier():
         raise InvalidInputError(f"--param must be KEY=VALUE, got {text!r}")
@@ -303,7 +307,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except ContiplanError as exc:
-        print(f"contiplan: error: {exc}", file=sys.stderr)
+        print(f"contiplan: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("contiplan: interrupted", file=sys.stderr)

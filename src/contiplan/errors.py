@@ -6,6 +6,17 @@ The command line turns any ``ContiplanError`` into one line on stderr and exit s
 from __future__ import annotations
 
 
+def one_line(message: object) -> str:
+    """``message`` as one printable line: line breaks and other control characters escaped.
+
+    Error messages quote user input (file names, values), which may hold newlines.
+    """
+    text = str(message)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class ContiplanError(Exception):
     """Base of every domain error raised by contiplan."""
 

@@ -79,6 +79,16 @@ def _describe_mode(mode: int) -> str:
     return "not a regular file"
 
 
+def check_file_name(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a Path; FileFormatError when it is empty or holds a NUL byte."""
+    name = os.fspath(path)
+    if not name:
+        raise FileFormatError(f"the {what} name is empty")
+    if "\0" in str(name):
+        raise FileFormatError(f"the {what} name {name!r:.60} holds a NUL byte")
+    return Path(name)
+
+
 def input_limit(kind: str) -> int:
     """The size cap in bytes of one kind of input file (``"robot file"``, ``"model file"``...)."""
     return INPUT_LIMITS.get(kind, DEFAULT_INPUT_LIMIT)
@@ -95,9 +105,7 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
         FileFormatError: ``path`` is a directory, a device, a FIFO, a socket or a symbolic link,
             or a parent of it is an existing non-directory.
     """
-    target = Path(path)
-    if not str(path):
-        raise FileFormatError(f"the {what} name is empty")
+    target = check_file_name(path, what)
     try:
         mode = os.lstat(target).st_mode
     except FileNotFoundError:
@@ -121,9 +129,7 @@ def check_output_dir(path: str | os.PathLike, what: str = "output folder") -> Pa
     Raises:
         FileFormatError: ``path`` exists and is not a directory, or a parent of it is not one.
     """
-    target = Path(path)
-    if not str(path):
-        raise FileFormatError(f"the {what} name is empty")
+    target = check_file_name(path, what)
     try:
         mode = os.stat(target).st_mode
     except FileNotFoundError:
@@ -201,7 +207,7 @@ def open_input(path: str | os.PathLike, kind: str, max_bytes: int | None = None)
     Raises:
         FileFormatError: Missing, unreadable, not a regular file, or larger than the cap.
     """
-    source = Path(path)
+    source = check_file_name(path, kind)
     cap = input_limit(kind) if max_bytes is None else max_bytes
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:

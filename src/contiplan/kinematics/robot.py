@@ -7,6 +7,7 @@ Lengths are in mm, angles in rad. A configuration vector follows the paper's ord
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,7 +248,7 @@ def load_robot(spec: str | Path | Robot) -> Robot:
     text = str(spec)
     if text in BUILTIN_ROBOTS:
         return BUILTIN_ROBOTS[text]
-    if text.endswith(".toml") or Path(text).exists():
+    if text.endswith(".toml") or os.path.exists(text):
         return robot_from_toml(text)
     raise RobotError(
         f"unknown robot {text!r}: use one of {', '.join(BUILTIN_ROBOTS)} or a .toml file"

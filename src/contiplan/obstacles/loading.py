@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import io
 import math
+import os
 import tomllib
 from pathlib import Path
 
@@ -171,7 +172,7 @@ def load_scene(spec: str | Path | Scene) -> Scene:
     if isinstance(spec, Scene):
         return spec
     path = Path(spec)
-    if not path.exists() and str(spec) in shipped_scene_names():
+    if not os.path.exists(path) and str(spec) in shipped_scene_names():
         path = shipped_scene_path(str(spec))
     text = read_input_text(path, "scene file")
     try:
