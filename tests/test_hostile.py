@@ -212,6 +212,9 @@ def _robots(d: Path) -> None:
         "r_deep.toml": "a = " + "[" * 100_000 + "]" * 100_000 + "\n",
         "r_unknown.toml": segment + "colour = 'red'\n",
     }
+    texts["s_mesh_fifo.toml"] = 'safe_distance = 1\n[[mesh]]\nfile = "fifo.stl"\n'
+    texts["s_deep.toml"] = "safe_distance = " + "[" * 100_000 + "]" * 100_000 + "\n"
+    texts["s_huge.toml"] = "safe_distance = 1\n[[sphere]]\ncenter = [1e308, 0, 0]\nradius = 1\n"
     for name, text in texts.items():
         (d / name).write_text(text)
     (d / "r_binary.toml").write_bytes(b"\xff\xfe\x00\x01" * 10)
@@ -266,6 +269,7 @@ def corpus(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("hostile")
     os.mkfifo(d / "fifo")
     os.mkfifo(d / "fifo.csv")
+    os.mkfifo(d / "fifo.stl")
     (d / "folder").mkdir()
     (d / "keep.json").write_text("keep")
     (d / "link").symlink_to(d / "keep.json")
@@ -322,6 +326,10 @@ def _cases() -> Iterator[tuple[str, list[str]]]:
     yield "path-fifo-csv", [*TRACK[:-1], "{d}/fifo.csv", "--out", "{d}/new.json"]
     yield "iv-model-fifo", [*TRACK[:5], "--path", PATH, "--iv-model", "{d}/fifo", "--out",
                             "{d}/new.json"]  # fmt: skip
+    yield "scene-mesh-fifo", [*TRACK, "--obstacles", "{d}/s_mesh_fifo.toml", "--out",
+                              "{d}/new.json"]  # fmt: skip
+    yield "scene-deep", [*TRACK, "--obstacles", "{d}/s_deep.toml", "--out", "{d}/new.json"]
+    yield "scene-huge", [*TRACK, "--obstacles", "{d}/s_huge.toml", "--out", "{d}/new.json"]
     yield "animate-fifo", ["animate", "{d}/fifo", "--out", "{d}/new.gif"]
     yield "robot-big", [*TRACK[:2], "{d}/big.toml", *TRACK[3:], "--out", "{d}/new.json"]
     yield "path-big", [*TRACK[:-1], "{d}/big.csv", "--out", "{d}/new.json"]

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from contiplan.errors import SceneError
+from contiplan.paths.path import MAX_COORDINATE_MM
 
 # Row layout of the primitive table handed to the kernels (8 columns): kind, obstacle index,
 # then 6 numbers of geometry.
@@ -35,6 +36,8 @@ def check_point(value: object, what: str) -> np.ndarray:
         raise SceneError(f"{what} must be three numbers [x, y, z], got {point.size}")
     if not np.all(np.isfinite(point)):
         raise SceneError(f"{what} must be finite (no NaN or inf), got {value!r}")
+    if not np.all(np.abs(point) <= MAX_COORDINATE_MM):
+        raise SceneError(f"{what} must be at most {MAX_COORDINATE_MM:g} mm in size")
     point.setflags(write=False)
     return point
 
@@ -51,6 +54,8 @@ def check_size(value: object, what: str) -> float:
         raise SceneError(f"{what} must be finite (no NaN or inf), got {value!r}")
     if number < 0:
         raise SceneError(f"{what} must be non-negative, got {number:g} mm")
+    if number > MAX_COORDINATE_MM:
+        raise SceneError(f"{what} must be at most {MAX_COORDINATE_MM:g} mm, got {number:g}")
     return number
 
 
@@ -145,8 +150,11 @@ class Mesh:
                 f"{self.name}: triangles must have shape (t, 3, 3) with t >= 1, "
                 f"got {triangles.shape}"
             )
-        if not np.all(np.isfinite(triangles)):
-            raise SceneError(f"{self.name}: mesh vertices must be finite (no NaN or inf)")
+        if not np.all(np.abs(triangles) <= MAX_COORDINATE_MM):  # NaN fails too
+            raise SceneError(
+                f"{self.name}: mesh vertices must be finite and at most "
+                f"{MAX_COORDINATE_MM:g} mm in size"
+            )
         triangles.setflags(write=False)
         object.__setattr__(self, "triangles", triangles)
         object.__setattr__(self, "solid", bool(self.solid))

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InvalidInputError, MissingDependencyError
-from contiplan.io import atomic_write_bytes
+from contiplan.io import atomic_write_bytes, check_output_file
 from contiplan.viz._deps import new_figure
 from contiplan.viz.figures import draw_3d, draw_deviation, run_title, scene_bounds
 from contiplan.viz.run import RunData
@@ -83,7 +83,7 @@ def animate_result(
         InvalidInputError: Unknown suffix, or bad fps / frame count.
         MissingDependencyError: MP4 asked for but no ffmpeg writer is available.
     """
-    out = Path(out)
+    out = check_output_file(out, "animation file")  # before any frame is drawn
     fmt = out.suffix.lstrip(".").lower()
     if fmt not in ANIMATION_FORMATS:
         raise InvalidInputError(f"cannot write {out}: an animation is a .gif or .mp4 file")

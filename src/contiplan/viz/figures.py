@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InvalidInputError
-from contiplan.io import atomic_write_bytes
+from contiplan.io import atomic_write_bytes, check_output_file
 from contiplan.viz._deps import check_dpi, new_figure
 from contiplan.viz.geometry import deviation_ribbon, shape_mesh, shape_outline_xy
 from contiplan.viz.run import RunData
@@ -402,8 +402,8 @@ def plot_result(
     run: RunData, out: str | os.PathLike, snapshots: int = 5, dpi: float = 100.0
 ) -> Path:
     """Draw :func:`result_figure` of a run and write it to ``out`` (format from the suffix)."""
-    # Check the suffix before the (slower) drawing, so a bad name fails at once.
-    suffix = Path(out).suffix.lstrip(".").lower()
+    # Check the name before the (slower) drawing, so a bad one fails at once.
+    suffix = check_output_file(out, "figure file").suffix.lstrip(".").lower()
     if suffix not in IMAGE_FORMATS:
         raise InvalidInputError(
             f"cannot write {out}: choose a .png, .svg, .pdf or .jpg file for the figure"
