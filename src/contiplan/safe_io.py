@@ -407,15 +407,3 @@ def _npz_metadata(
         raise FileFormatError(f"{what} has no contiplan metadata")
     return metadata
 
-
-def check_count(value: object, name: str, maximum: int, minimum: int = 1) -> int:
-    """An integer in ``[minimum, maximum]`` (a size checked before it is allocated).
-
-    Raises:
-        InvalidInputError: Not an integer (bools refused) or outside the range.
-    """
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidInputError(f"{name} must be an integer, got {value!r}")
-    if not minimum <= value <= maximum:
-        raise InvalidInputError(f"{name} must be in {minimum}..{maximum}, got {value}")
-    return int(value)
