@@ -406,4 +406,3 @@ def _npz_metadata(
     if not isinstance(metadata, dict):
         raise FileFormatError(f"{what} has no contiplan metadata")
     return metadata
-
