@@ -117,6 +117,20 @@ def mutated_commands(draw) -> list[str]:
     return [command, *argv]
 
 
+def _outcome(argv: list[str], capsys) -> tuple[int | None, str]:
+    """Run the CLI: ``(None, "")`` when it reached its work, else ``(exit status, stderr)``."""
+    capsys.readouterr()
+    try:
+        status = main(argv)
+    except _Accepted:
+        event("accepted: reached its work")
+        return None, ""
+    except SystemExit as exc:  # argparse: errors (2), --help (0)
+        status = exc.code
+    event(f"exit status {status}")
+    return status, capsys.readouterr().err
+
+
 @settings(
     max_examples=150,
     deadline=None,
@@ -127,17 +141,8 @@ def mutated_commands(draw) -> list[str]:
 def test_any_argument_list_is_accepted_or_refused_in_one_line(files, sentinels, capsys, argv):
     """0, or status 2 and one line on stderr; no other exception escapes."""
     argv = [files.get(token, token) for token in argv]
-    capsys.readouterr()
-    try:
-        status = main(argv)
-    except _Accepted:
-        event("accepted: reached its work")
-        return
-    except SystemExit as exc:  # argparse: errors (2), --help (0)
-        status = exc.code
-    err = capsys.readouterr().err
-    event(f"exit status {status}")
-    assert status in (0, 2), (argv, status, err)
+    status, err = _outcome(argv, capsys)
+    assert status in (None, 0, 2), (argv, status, err)
     if status == 2:
         assert len(err.splitlines()) == 1 and err.startswith("contiplan"), (argv, err)
     assert "Traceback" not in err
@@ -160,33 +165,15 @@ def test_track_options_are_validated_before_work(files, sentinels, capsys, iv, s
     argv = ["track", "--robot", "sim3", "--planner", "pahf", "--path", "pcc:20,0,0,0,0.5,0",
             f"--iv={iv}", f"--step={step}", "--param", f"{param[0]}={param[1]}",
             "--out", files["OUT"]]  # fmt: skip
-    capsys.readouterr()
-    try:
-        status = main(argv)
-    except _Accepted:
-        event("accepted: reached its work")
-        return
-    except SystemExit as exc:
-        status = exc.code
-    err = capsys.readouterr().err
-    assert status == 2 and len(err.splitlines()) == 1, (argv, status, err)
+    status, err = _outcome(argv, capsys)
+    assert status is None or (status == 2 and len(err.splitlines()) == 1), (argv, status, err)
 
 
-def test_the_sentinels_are_reached_by_valid_commands(files, sentinels, capsys):
-    """Guards the fuzz: a valid command of each kind reaches its sentinel, so the property above
-    checks validation and not only argparse."""
-    valid = [
-        ["track", "--robot", "sim3", "--planner", "pahf", "--iv", "0,0,0", "--path",
-         "pcc:20,0,0,0,0.5,0", "--out", files["OUT"]],
-        ["dataset", "--robot", "sim3", "--paths", "2", "--out", files["OUT"] + ".npz"],
-        ["evaluate-model", files["MODEL"], "--paths", "2"],
-        ["plot", files["VALID"], "--out", files["OUT.png"]],
-        ["animate", files["VALID"], "--out", files["OUT.gif"]],
-        ["view", files["VALID"]],
-        ["demo", "--out", files["OUT"] + ".d"],
-    ]  # fmt: skip
-    for argv in valid:
-        if argv[0] in ("plot", "animate", "view"):
-            pytest.importorskip("matplotlib")
-        with pytest.raises(_Accepted):
-            main(argv)
+@pytest.mark.parametrize("command", sorted(set(VALID) - {"train"}))
+def test_the_sentinels_are_reached_by_valid_commands(files, sentinels, capsys, command):
+    """Guards the fuzz: each unmutated command (but train, which has no valid dataset here)
+    reaches its sentinel, so the property above checks validation and not only argparse."""
+    if command in ("plot", "animate", "view"):
+        pytest.importorskip("matplotlib")
+    argv = [command, *(files.get(token, token) for token in VALID[command])]
+    assert _outcome(argv, capsys) == (None, "")

@@ -35,6 +35,9 @@ import json
 import os
 import shutil
 import socket
+import struct
+import threading
+import time
 import zipfile
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -417,6 +420,9 @@ class _ChunkStore:
     def chunk_file(self, index: int) -> FilePath:
         return self.folder / f"chunk_{index:06d}.npz"
 
+    def _shapes(self, size: int) -> dict[str, tuple[int, ...]]:
+        return {"c_path": (size, 6), "steps": (size,), "errors": (size, self.grid_size)}
+
     def _label(self, index: int, start: int, stop: int) -> dict[str, Any]:
         return {"chunk": index, "start": start, "stop": stop, "settings": self.settings_digest}
 
@@ -425,8 +431,7 @@ class _ChunkStore:
         if not self.chunk_file(index).exists():
             return None
         label = self._label(index, start, stop)
-        size = stop - start
-        shapes = {"c_path": (size, 6), "steps": (size,), "errors": (size, self.grid_size)}
+        shapes = self._shapes(stop - start)
 
         def check(headers: dict[str, ArrayHeader], metadata: dict[str, Any]) -> None:
             found = {name: header.shape for name, header in headers.items()}
@@ -442,8 +447,7 @@ class _ChunkStore:
         return arrays
 
     def save(self, index: int, start: int, stop: int, arrays: dict[str, np.ndarray]) -> None:
-        size = stop - start
-        shapes = {"c_path": (size, 6), "steps": (size,), "errors": (size, self.grid_size)}
+        shapes = self._shapes(stop - start)
         if {name: np.shape(arrays.get(name)) for name in shapes} != shapes:
             raise ClusterError(f"chunk {index} came back with the wrong shapes")
         label = {**self._label(index, start, stop), "sha256": chunk_digest(arrays)}
@@ -484,9 +488,7 @@ def _run_processes(
 MAX_HANDSHAKE_BYTES = 1 << 20
 
 
-def _read_exactly(sock: Any, count: int, deadline: float) -> bytes:
-    import time
-
+def _read_exactly(sock: socket.socket, count: int, deadline: float) -> bytes:
     data = bytearray()
     while len(data) < count:
         left = deadline - time.monotonic()
@@ -512,10 +514,6 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
     Raises:
         ClusterError: No connection, no answer in time, or an answer that is not a handshake.
     """
-    import socket as sockets
-    import struct
-    import time
-
     if not address.startswith("tcp://"):
         return
     from distributed.comm.addressing import parse_host_port
@@ -523,7 +521,7 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     try:
         host, port = parse_host_port(address[len("tcp://") :])
-        with sockets.create_connection((host, port), timeout=timeout_s) as sock:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
             (total,) = struct.unpack("Q", _read_exactly(sock, 8, deadline))
             if not 8 <= total <= MAX_HANDSHAKE_BYTES:
                 raise ValueError(f"a reply of {total} bytes")
@@ -564,8 +562,6 @@ def connect_scheduler(address: str, timeout_s: float = 10.0) -> Any:
     if not (isinstance(timeout_s, int | float) and 0 < timeout_s <= 3600):
         raise InvalidInputError(f"the connect timeout must be in (0, 3600] s, got {timeout_s!r}")
     probe_scheduler(address, timeout_s)
-    import threading
-
     outcome: dict[str, Any] = {}
 
     def connect() -> None:
