@@ -123,11 +123,9 @@ def _outcome(argv: list[str], capsys) -> tuple[int | None, str]:
     try:
         status = main(argv)
     except _Accepted:
-        event("accepted: reached its work")
         return None, ""
     except SystemExit as exc:  # argparse: errors (2), --help (0)
         status = exc.code
-    event(f"exit status {status}")
     return status, capsys.readouterr().err
 
 
@@ -142,6 +140,7 @@ def test_any_argument_list_is_accepted_or_refused_in_one_line(files, sentinels, 
     """0, or status 2 and one line on stderr; no other exception escapes."""
     argv = [files.get(token, token) for token in argv]
     status, err = _outcome(argv, capsys)
+    event("accepted: reached its work" if status is None else f"exit status {status}")
     assert status in (None, 0, 2), (argv, status, err)
     if status == 2:
         assert len(err.splitlines()) == 1 and err.startswith("contiplan"), (argv, err)
@@ -166,6 +165,7 @@ def test_track_options_are_validated_before_work(files, sentinels, capsys, iv, s
             f"--iv={iv}", f"--step={step}", "--param", f"{param[0]}={param[1]}",
             "--out", files["OUT"]]  # fmt: skip
     status, err = _outcome(argv, capsys)
+    event("accepted: reached its work" if status is None else f"exit status {status}")
     assert status is None or (status == 2 and len(err.splitlines()) == 1), (argv, status, err)
 
 
