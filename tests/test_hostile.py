@@ -32,7 +32,7 @@ import pytest
 from contiplan.cli import main
 from contiplan.learning.dataset import ARRAY_NAMES, DATASET_FORMAT, best_of, npz_bytes, read_npz
 from contiplan.learning.grid import IVGrid
-from contiplan.learning.network import model_digest
+from contiplan.learning.network import _arrays_digest, model_digest
 from contiplan.learning.predict import shipped_model_files
 
 CASE_SECONDS = 30  # generous: the machine running the suite may be loaded
@@ -137,10 +137,8 @@ def _models(d: Path) -> None:
     signed("m_int.npz", {**arrays, "b0": arrays["b0"].astype(np.int64)}, metadata)
     signed("m_scale.npz", {**arrays, "x_scale": np.zeros(6)}, metadata)
     signed("m_nan.npz", {**arrays, "W0": np.full_like(arrays["W0"], np.nan)}, metadata)
-    old = dict(metadata)  # the arrays-only scheme of contiplan 0.1
-    from contiplan.learning.network import _arrays_digest
-
-    _write_npz(d / "m_old.npz", arrays, {**old, "sha256": _arrays_digest(arrays)})
+    # the checksum of contiplan 0.1, which covered the arrays only
+    _write_npz(d / "m_old.npz", arrays, {**metadata, "sha256": _arrays_digest(arrays)})
     signed("m_good.npz", arrays, metadata)
     data = (d / "m_good.npz").read_bytes()
     (d / "m_truncated.npz").write_bytes(data[: len(data) // 2])
