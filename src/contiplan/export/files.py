@@ -9,7 +9,6 @@ or after; JSON and CSV are in mm, MCAP in ROS units (m).
 from __future__ import annotations
 
 import io
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 from contiplan.errors import FileFormatError, InvalidInputError
 from contiplan.io import atomic_write_bytes, atomic_write_text, write_json
 from contiplan.kinematics.robot import Robot
+from contiplan.safe_io import parse_json, read_input_text
 from contiplan.timing.trajectory import Trajectory
 
 TRAJECTORY_FORMAT = "contiplan.trajectory/1"
@@ -120,12 +120,8 @@ def json_format(path: str | os.PathLike) -> str | None:
 
 
 def _read_json(path: str | os.PathLike) -> Any:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FileFormatError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"{path} is not valid JSON: {exc}") from None
+    # Regular files only, under the result-file cap, nested a bounded depth (docs/robustness.md).
+    return parse_json(read_input_text(path, "result file"), str(path))
 
 
 def read_trajectory(path: str | os.PathLike) -> dict[str, Any]:

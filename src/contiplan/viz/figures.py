@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InvalidInputError
-from contiplan.io import atomic_write_bytes
-from contiplan.viz._deps import new_figure
+from contiplan.io import atomic_write_bytes, check_output_file
+from contiplan.viz._deps import check_dpi, new_figure
 from contiplan.viz.geometry import deviation_ribbon, shape_mesh, shape_outline_xy
 from contiplan.viz.run import RunData
 from contiplan.viz.shapes import shapes_bounds
@@ -384,7 +384,7 @@ def figure_bytes(figure: Any, fmt: str = "png", dpi: float | None = None) -> byt
         choices = ", ".join("." + f for f in IMAGE_FORMATS)
         raise InvalidInputError(f"cannot write a .{fmt} figure: choose one of {choices}")
     buffer = io.BytesIO()
-    figure.savefig(buffer, format=fmt, dpi=dpi)
+    figure.savefig(buffer, format=fmt, dpi=None if dpi is None else check_dpi(dpi))
     return buffer.getvalue()
 
 
@@ -402,8 +402,8 @@ def plot_result(
     run: RunData, out: str | os.PathLike, snapshots: int = 5, dpi: float = 100.0
 ) -> Path:
     """Draw :func:`result_figure` of a run and write it to ``out`` (format from the suffix)."""
-    # Check the suffix before the (slower) drawing, so a bad name fails at once.
-    suffix = Path(out).suffix.lstrip(".").lower()
+    # Check the name before the (slower) drawing, so a bad one fails at once.
+    suffix = check_output_file(out, "figure file").suffix.lstrip(".").lower()
     if suffix not in IMAGE_FORMATS:
         raise InvalidInputError(
             f"cannot write {out}: choose a .png, .svg, .pdf or .jpg file for the figure"
