@@ -198,6 +198,32 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from contiplan.serving.server import CurveKeys, Server
+
+    curve = None
+    if args.curve_secret is not None or args.curve_clients is not None:
+        if args.curve_secret is None or args.curve_clients is None:
+            raise InvalidInputError("CURVE needs both --curve-secret and --curve-clients")
+        curve = CurveKeys(FilePath(args.curve_secret), FilePath(args.curve_clients))
+    scene = None
+    if args.obstacles is not None:
+        from contiplan.obstacles.loading import load_scene
+
+        scene = load_scene(args.obstacles)
+    server = Server(
+        args.robot, args.planner, scene, dict(_parse_param(text) for text in args.param),
+        bind=args.bind, step_mm=args.step, idle_timeout_s=args.idle_timeout,
+        allow_remote=args.allow_remote, curve=curve,
+    )  # fmt: skip
+
+    def announce(endpoint: str) -> None:
+        print(f"serving {args.planner} on {endpoint} (SIGTERM or Ctrl-C to stop)", flush=True)
+
+    server.serve_until_signalled(announce)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``contiplan`` command."""
     from contiplan.planners.registry import planner_names
@@ -277,6 +303,28 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("results", nargs="+", help="result JSON file(s), shown side by side")
     view.add_argument("--port", type=int, default=8080, help="port on 127.0.0.1 (default 8080)")
     view.set_defaults(func=_cmd_view)
+
+    serve = commands.add_parser(
+        "serve", help="steer a robot over ZeroMQ: a session a client (docs/serving.md)"
+    )
+    serve.add_argument("--robot", required=True, help="sim3, proto2 or a robot TOML file")
+    serve.add_argument("--planner", default="pahf-refine", help="planner (default pahf-refine)")
+    serve.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help="planner option (repeatable)",
+    )  # fmt: skip
+    serve.add_argument("--obstacles", help="scene TOML file")
+    serve.add_argument("--bind", default="tcp://127.0.0.1:5555", help="ZeroMQ endpoint")
+    serve.add_argument("--step", type=float, default=2.0, help="resampling step in mm")
+    serve.add_argument(
+        "--idle-timeout", type=float, default=60.0, help="free a silent client's session (s)"
+    )
+    serve.add_argument(
+        "--allow-remote", action="store_true", help="allow a non-loopback --bind (CURVE only)"
+    )
+    serve.add_argument("--curve-secret", help="the server's .key_secret file (zmq.auth)")
+    serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
+    serve.set_defaults(func=_cmd_serve)
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper")
     reproduce.add_argument("name", help="table2, table3, table4, fig7, fig8 or fig9")

@@ -48,3 +48,7 @@ class ClusterError(ContiplanError):
 
 class ModelError(FileFormatError):
     """A trained IV model file is corrupted, foreign, or made for another robot."""
+
+
+class ServingError(ContiplanError):
+    """A steering server answered an error (the message is its error line) or did not answer."""

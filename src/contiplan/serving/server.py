@@ -1,0 +1,360 @@
+"""``contiplan serve``: a ZeroMQ ROUTER socket, one steering session a client (docs/serving.md).
+
+One thread serves every client in turn: a request is answered before the next is read, so a
+client's replies come in the order of its requests. A client is known by its ZeroMQ identity;
+its session is made on its first request and freed on ``close`` or when it has sent nothing for
+``idle_timeout_s``. Recordings are written again (flushed) whenever a session ends: ``close``,
+the idle timeout, or the server stopping (SIGTERM, SIGINT).
+
+The socket binds to the loopback interface only, unless ``allow_remote`` is given together with
+CURVE keys: ZeroMQ then encrypts every connection and accepts only clients whose public key is
+in the given folder.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+from contiplan.errors import ContiplanError, InvalidInputError, MissingDependencyError
+from contiplan.paths.path import DEFAULT_STEP_MM
+from contiplan.serving.protocol import (
+    MAX_MESSAGE_BYTES,
+    ProtocolError,
+    apply,
+    decode_request,
+    encode_reply,
+    error_reply,
+)
+from contiplan.serving.session import DEFAULT_PLANNER, Session, check_record_path
+
+DEFAULT_BIND = "tcp://127.0.0.1:5555"
+DEFAULT_IDLE_TIMEOUT_S = 60.0
+DEFAULT_MAX_CLIENTS = 64
+
+
+def require_zmq() -> Any:
+    """The ``zmq`` module (pyzmq), or MissingDependencyError naming the extra."""
+    try:
+        import zmq
+    except ImportError:
+        raise MissingDependencyError(
+            "serving needs pyzmq: pip install 'contiplan[serve]'"
+        ) from None
+    return zmq
+
+
+@dataclass(frozen=True)
+class CurveKeys:
+    """CURVE keys of a server that accepts remote clients (files from ``zmq.auth``).
+
+    Attributes:
+        server_secret: The server's ``.key_secret`` certificate file.
+        clients: A folder of the ``.key`` (public) certificates of the clients allowed in.
+    """
+
+    server_secret: FilePath
+    clients: FilePath
+
+    def load(self) -> tuple[bytes, bytes]:
+        """The server's ``(public, secret)`` keys; InvalidInputError when unusable."""
+        zmq = require_zmq()
+        import zmq.auth
+
+        if not self.clients.is_dir():
+            raise InvalidInputError(f"client key folder {self.clients} does not exist")
+        try:
+            public, secret = zmq.auth.load_certificate(self.server_secret)
+        except (OSError, ValueError) as exc:
+            raise InvalidInputError(f"cannot read server key {self.server_secret}: {exc}") from None
+        if not secret:
+            raise InvalidInputError(f"{self.server_secret} holds no secret key (use .key_secret)")
+        if not zmq.has("curve"):
+            raise InvalidInputError("this libzmq was built without CURVE support")
+        return public, secret
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """Whether a ZeroMQ endpoint stays on this machine (loopback tcp, ipc, inproc)."""
+    transport, sep, address = endpoint.partition("://")
+    if not sep:
+        return False
+    if transport in ("ipc", "inproc"):
+        return True
+    if transport != "tcp":
+        return False
+    host = address.rpartition(":")[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # an interface name or a wildcard
+
+
+def check_bind(endpoint: str, allow_remote: bool, curve: CurveKeys | None) -> str:
+    """``endpoint`` if the server may bind it; else InvalidInputError saying what is missing."""
+    if not isinstance(endpoint, str) or "://" not in endpoint:
+        raise InvalidInputError(
+            f"bind is a ZeroMQ endpoint such as {DEFAULT_BIND}, got {endpoint!r}"
+        )
+    if allow_remote and curve is None:
+        raise InvalidInputError("--allow-remote needs CURVE keys (--curve-secret, --curve-clients)")
+    if not is_loopback_endpoint(endpoint) and not (allow_remote and curve is not None):
+        raise InvalidInputError(
+            f"{endpoint} is not a loopback address: the server binds 127.0.0.1 only, unless "
+            "--allow-remote is given with CURVE keys"
+        )
+    return endpoint
+
+
+class _Client:
+    """A client's session and when it was last heard from."""
+
+    __slots__ = ("last_seen", "record_path", "session")
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.last_seen = time.monotonic()
+        self.record_path: FilePath | None = None
+
+    def flush(self) -> str | None:
+        """Write the recording again, if there is one; returns an error line when it fails."""
+        if self.record_path is None:
+            return None
+        try:
+            self.session.record(self.record_path)
+        except ContiplanError as exc:
+            return f"recording {self.record_path} not written: {exc}"
+        return None
+
+
+class Server:
+    """The steering server.
+
+    Args:
+        robot: The robot (a Robot or what ``load_robot`` takes).
+        planner: Planner name; default ``pahf-refine``.
+        scene: Obstacles, or None.
+        params: Planner options.
+        bind: ZeroMQ endpoint; default ``tcp://127.0.0.1:5555`` (``tcp://127.0.0.1:*`` picks a
+            free port; :attr:`endpoint` says which).
+        step_mm: The sessions' resampling step, mm.
+        idle_timeout_s: A client silent this long has its session freed (> 0), s.
+        max_clients: Most sessions at once; a further client gets an error.
+        allow_remote: Allow a non-loopback ``bind`` (needs ``curve``).
+        curve: CURVE keys: every connection is then encrypted and authenticated.
+
+    Attributes:
+        endpoint: The bound endpoint, once serving.
+        clients: The live sessions by ZeroMQ identity.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        planner: str = DEFAULT_PLANNER,
+        scene: Any = None,
+        params: dict[str, Any] | None = None,
+        bind: str = DEFAULT_BIND,
+        step_mm: float = DEFAULT_STEP_MM,
+        idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+        max_clients: int = DEFAULT_MAX_CLIENTS,
+        allow_remote: bool = False,
+        curve: CurveKeys | None = None,
+    ) -> None:
+        self.bind = check_bind(bind, allow_remote, curve)
+        if not (isinstance(idle_timeout_s, int | float) and 0 < idle_timeout_s < float("inf")):
+            raise InvalidInputError(
+                f"idle timeout must be a positive number of s, got {idle_timeout_s!r}"
+            )
+        if isinstance(max_clients, bool) or not isinstance(max_clients, int) or max_clients < 1:
+            raise InvalidInputError(f"max clients must be a positive integer, got {max_clients!r}")
+        self.curve_keys = None if curve is None else curve.load()
+        self.curve = curve
+        # One session now: checks robot, planner, options and scene, and compiles the kernels.
+        probe = Session(robot, planner, scene, params, step_mm)
+        self._session_args = (probe.robot, planner, probe.scene, params, step_mm)
+        self.idle_timeout_s = float(idle_timeout_s)
+        self.max_clients = max_clients
+        self.clients: dict[bytes, _Client] = {}
+        self.endpoint: str | None = None
+        self.ready = threading.Event()
+        self._stopping = threading.Event()
+        self._warnings: list[str] = []
+
+    # -- requests ---------------------------------------------------------------------------
+
+    def _client(self, identity: bytes) -> _Client:
+        client = self.clients.get(identity)
+        if client is None:
+            if len(self.clients) >= self.max_clients:
+                self.expire()
+            if len(self.clients) >= self.max_clients:
+                raise InvalidInputError(
+                    f"the server serves at most {self.max_clients} clients at once"
+                )
+            client = self.clients[identity] = _Client(Session(*self._session_args))
+        return client
+
+    def handle(self, identity: bytes, payload: bytes) -> dict[str, Any]:
+        """The reply to one request frame from client ``identity`` (never raises for input)."""
+        ident = None
+        try:
+            request = decode_request(payload)
+            ident = request.get("id")
+            op = request["op"]
+            if op == "close":
+                client = self.clients.pop(identity, None)
+                warning = client.flush() if client is not None else None
+                if warning:
+                    raise InvalidInputError(warning)
+                reply: dict[str, Any] = {"closed": client is not None}
+            else:
+                client = self._client(identity)
+                client.last_seen = time.monotonic()
+                if op == "record":
+                    path = check_record_path(request.get("out"))
+                    client.session.record(path)
+                    client.record_path = path
+                    reply = {"out": str(path), "steps": client.session.steps}
+                else:
+                    reply = apply(client.session, request)
+        except ContiplanError as exc:
+            return error_reply(exc, ident)
+        except Exception as exc:  # a bug: answer it, say so on stderr, keep serving
+            print(f"contiplan serve: internal error (please report): {exc!r}", file=sys.stderr)
+            return error_reply(exc, ident)
+        reply = {"ok": True, **reply}
+        if ident is not None:
+            reply["id"] = ident
+        return reply
+
+    def expire(self, now: float | None = None) -> list[bytes]:
+        """Free the sessions of clients silent for ``idle_timeout_s`` (recordings flushed)."""
+        now = time.monotonic() if now is None else now
+        gone = [i for i, c in self.clients.items() if now - c.last_seen > self.idle_timeout_s]
+        for identity in gone:
+            self._note(self.clients.pop(identity).flush())
+        return gone
+
+    def _note(self, warning: str | None) -> None:
+        if warning:
+            self._warnings.append(warning)
+            print(f"contiplan serve: {warning}", file=sys.stderr)
+
+    # -- the loop ---------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Ask :meth:`serve` to return (from another thread or a signal handler)."""
+        self._stopping.set()
+
+    def serve(self, poll_ms: int = 100, announce: Any = None) -> None:
+        """Answer requests until :meth:`stop`; then flush every recording and close.
+
+        ``announce``, when given, is called with the bound endpoint once requests are taken.
+
+        The socket is made and closed in the calling thread (ZeroMQ sockets are not shared
+        between threads).
+        """
+        zmq = require_zmq()
+        context = zmq.Context()
+        socket = context.socket(zmq.ROUTER)
+        socket.setsockopt(zmq.LINGER, 0)
+        # Larger requests are dropped by libzmq, which also disconnects their sender.
+        socket.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        authenticator = None
+        try:
+            if self.curve_keys is not None:
+                from zmq.auth.thread import ThreadAuthenticator
+
+                authenticator = ThreadAuthenticator(context)
+                authenticator.start()
+                authenticator.configure_curve(domain="*", location=str(self.curve.clients))
+                socket.curve_publickey, socket.curve_secretkey = self.curve_keys
+                socket.curve_server = True
+            try:
+                socket.bind(self.bind)
+            except zmq.ZMQError as exc:
+                raise InvalidInputError(f"cannot bind {self.bind}: {exc}") from None
+            self.endpoint = socket.getsockopt_string(zmq.LAST_ENDPOINT)
+            self.ready.set()
+            if announce is not None:
+                announce(self.endpoint)
+            poller = zmq.Poller()
+            poller.register(socket, zmq.POLLIN)
+            next_expiry = time.monotonic() + 1.0
+            while not self._stopping.is_set():
+                if poller.poll(poll_ms):
+                    self._drain(socket, zmq)
+                if time.monotonic() >= next_expiry:
+                    self.expire()
+                    next_expiry = time.monotonic() + min(1.0, self.idle_timeout_s / 4)
+        finally:
+            for identity in list(self.clients):
+                self._note(self.clients.pop(identity).flush())
+            socket.close(linger=0)
+            if authenticator is not None:
+                authenticator.stop()
+            context.term()
+            self.ready.clear()
+
+    def _drain(self, socket: Any, zmq: Any) -> None:
+        """Answer every request waiting on the socket."""
+        while not self._stopping.is_set():
+            try:
+                frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                return
+            identity, rest = frames[0], frames[1:]
+            # A REQ client puts an empty delimiter frame first; a DEALER client need not.
+            envelope = [identity, b""] if len(rest) >= 2 and rest[0] == b"" else [identity]
+            body = rest[len(envelope) - 1 :]
+            if len(body) == 1:
+                reply = self.handle(identity, body[0])
+            else:
+                reply = error_reply(ProtocolError("a request is one JSON object in one frame"))
+            try:
+                socket.send_multipart([*envelope, encode_reply(reply)], zmq.NOBLOCK)
+            except zmq.Again:
+                pass  # the client's queue is full (it stopped reading): its reply is dropped
+
+    def serve_until_signalled(self, announce: Any = None) -> None:
+        """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""
+        previous = {}
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, lambda *_: self.stop())
+        try:
+            self.serve(announce=announce)
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+
+def serve_in_thread(server: Server, timeout_s: float = 30.0) -> threading.Thread:
+    """Run ``server.serve()`` in a daemon thread; returns once it is bound (for tests, tools).
+
+    Raises:
+        InvalidInputError: The server did not come up within ``timeout_s``.
+    """
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            server.serve()
+        except BaseException as exc:  # reported to the caller below
+            errors.append(exc)
+            server.ready.set()
+
+    thread = threading.Thread(target=run, name="contiplan-serve", daemon=True)
+    thread.start()
+    if not server.ready.wait(timeout_s) or errors:
+        server.stop()
+        raise errors[0] if errors else InvalidInputError("the server did not start")
+    return thread

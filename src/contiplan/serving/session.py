@@ -1,0 +1,414 @@
+"""A steering session: a robot, a planner and optional obstacles, fed one tip target at a time.
+
+The session is what ``contiplan serve`` keeps per client and what the live viewer drives. Each
+step hands one path point ``Q_k`` to the planner and measures the answer independently of it:
+the tip error by forward kinematics, the deviation ``d_k`` from the track laid so far
+(:mod:`contiplan.metrics`, exact, with a growing track so a long session stays fast) and, with a
+scene, the body's clearance. A stream of points can also be resampled by arc length at the
+session's step first, as ``contiplan track`` resamples a CSV path. Whatever the session did since
+its last reset can be written at any time as a ``contiplan.track/1`` result
+(docs/conventions.md), which ``plot``, ``animate``, ``view`` and ``trajectory`` read.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import stat
+import time
+from pathlib import Path as FilePath
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from contiplan.errors import ConfigurationError, FileFormatError, InvalidInputError
+from contiplan.kinematics.arcfit import limit_names
+from contiplan.kinematics.pcc import backbone_kernel, forward_kinematics, forward_kinematics_kernel
+from contiplan.kinematics.robot import Robot, check_config, load_robot
+from contiplan.metrics import SAMPLES_PER_SEGMENT
+from contiplan.paths.path import DEFAULT_STEP_MM, check_step, resample_polyline
+from contiplan.planners.base import Planner, TrackResult
+from contiplan.planners.objective import initial_backbone
+from contiplan.planners.registry import make_planner, planner_class
+from contiplan.serving._adapters import Outcome, actuator_map, step_outcome
+
+DEFAULT_PLANNER = "pahf-refine"
+# Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
+# the memory a client can make the server hold).
+DEFAULT_MAX_STEPS = 200_000
+
+
+class SessionStep(NamedTuple):
+    """What one step did.
+
+    Attributes:
+        step: Steps taken since the reset, this one included (1-based index of ``target``).
+        target: The path point ``Q_k`` (3,), mm.
+        config: The configuration after the step ``[L.., phi.., theta..]`` (3n,).
+        actuators: Actuator positions (a,), mm from ``C_init`` (names: ``Session.actuator_names``).
+        tip_error_mm: ``|P_n - Q_k|`` by forward kinematics, mm.
+        deviation_mm: ``d_k``: the body's largest distance from the track laid so far, mm.
+        clearance_mm: Smallest body clearance to the scene, mm (None without a scene).
+        outcome: OK, LIMIT, NOT_CONVERGED, or BLOCKED (the point lies in an obstacle: the step
+            was not taken, ``step`` did not advance and the configuration is unchanged).
+        limits: ``(segment, limit)`` pairs (1-based segment, ``length_min``, ``length_max``
+            or ``theta_max``) that kept the tip off the point; empty unless the outcome is LIMIT.
+    """
+
+    step: int
+    target: np.ndarray
+    config: np.ndarray
+    actuators: np.ndarray
+    tip_error_mm: float
+    deviation_mm: float
+    clearance_mm: float | None
+    outcome: Outcome
+    limits: tuple[tuple[int, str], ...]
+
+
+def _tip(config: np.ndarray) -> np.ndarray:
+    return forward_kinematics(config)[0][-1]
+
+
+class _Track:
+    """``Gamma_k`` growing one vertex a step, with the exact deviation of a body from it."""
+
+    def __init__(self, initial_config: np.ndarray, samples_per_segment: int) -> None:
+        from contiplan.planners._refine_track import GrowingTrack
+
+        self.track = GrowingTrack(initial_backbone(initial_config, samples_per_segment))
+        n = initial_config.shape[0] // 3
+        count = n * samples_per_segment
+        self.samples_per_segment = samples_per_segment
+        self.samples = np.empty((count, 3))
+        self.hints = np.zeros(count, dtype=np.int64)
+        self.dist2 = np.empty(count)
+        self.residuals = np.empty((count, 3))
+
+    def append(self, point: np.ndarray) -> None:
+        self.track.append(point)
+
+    def deviation(self, config: np.ndarray) -> float:
+        """``d_k`` (mm) of ``config`` (3n,) from the track so far (exact, as the metric)."""
+        from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
+
+        track = self.track
+        backbone_kernel(config, self.samples_per_segment, self.samples)
+        local_nearest_kernel(self.samples, track.vertices, track.count, self.hints, self.dist2,
+                             self.residuals)  # fmt: skip
+        worst = exact_max_kernel(self.samples, track.vertices, track.count, track.centers,
+                                 track.radii, self.hints, self.dist2, self.residuals)  # fmt: skip
+        return math.sqrt(worst)
+
+
+class Session:
+    """A robot steered one tip target at a time.
+
+    Args:
+        robot: A :class:`~contiplan.kinematics.robot.Robot`, or what ``load_robot`` takes
+            (``sim3``, ``proto2``, a TOML file).
+        planner: A planner name (default ``pahf-refine``) or a :class:`Planner` for ``robot``.
+        scene: Obstacles (:class:`contiplan.obstacles.Scene`), or None. A planner that takes a
+            scene gets it; every step then reports the body's clearance, and a target inside an
+            obstacle is refused with the outcome BLOCKED.
+        params: Planner options when ``planner`` is a name (as ``--param``).
+        step_mm: Arc-length step (mm) at which :meth:`follow` resamples a stream and
+            :meth:`toward` advances; default 2.
+        max_steps: Most steps kept between resets (bounds memory); default 200,000.
+
+    Attributes:
+        robot: The robot.
+        planner: The planner.
+        scene: The scene, or None.
+        step_mm: The resampling step, mm.
+        actuator_names: Names of the actuator positions each step reports (empty when the robot
+            has no actuation).
+    """
+
+    def __init__(
+        self,
+        robot: Robot | str,
+        planner: str | Planner = DEFAULT_PLANNER,
+        scene: Any = None,
+        params: dict[str, Any] | None = None,
+        step_mm: float = DEFAULT_STEP_MM,
+        max_steps: int = DEFAULT_MAX_STEPS,
+    ) -> None:
+        self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
+        if scene is not None:
+            from contiplan.obstacles.loading import check_scene
+
+            scene = check_scene(scene)
+        self.scene = scene
+        if isinstance(planner, Planner):
+            if params:
+                raise InvalidInputError("params apply to a planner given by name")
+            if planner.robot != self.robot:
+                raise InvalidInputError("the planner is for another robot than the session's")
+            self.planner = planner
+        else:
+            options = dict(params or {})
+            if scene is not None:
+                from contiplan.obstacles.report import accepts_scene
+
+                if accepts_scene(planner_class(planner)):
+                    options["scene"] = scene
+            self.planner = make_planner(planner, self.robot, **options)
+        self.step_mm = check_step(step_mm)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise InvalidInputError(f"max_steps must be a positive integer, got {max_steps!r}")
+        self.max_steps = max_steps
+        self._actuators = actuator_map(self.robot)
+        self.actuator_names: tuple[str, ...] = tuple(self._actuators.names)
+        self._joints = np.empty((self.robot.n + 1, 3))
+        self._frames = np.empty((self.robot.n + 1, 3, 3))
+        self._warm_up()
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------
+
+    def _warm_up(self) -> None:
+        """One step and a deviation straight ahead of the tip, so no real step compiles."""
+        self.reset()
+        joints, frames = forward_kinematics(self.planner.config_)
+        self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
+
+    def reset(self, config: object = None) -> None:
+        """Start again from ``config`` (3n,), default ``C_init``; forgets every step.
+
+        Raises:
+            ConfigurationError: ``config`` does not fit the robot.
+            SceneError: An obstacle touches the starting body.
+        """
+        start = self.robot.initial_config() if config is None else check_config(self.robot, config)
+        if self.scene is not None:
+            from contiplan.obstacles.adjustment import check_start_clearance
+
+            check_start_clearance(self.robot, start, self.scene)
+        self.planner.reset(start)
+        self._start = self.planner.config_.copy()
+        self._track = _Track(self._start, SAMPLES_PER_SEGMENT)
+        self._last_point = _tip(self._start)
+        self._points: list[np.ndarray] = []
+        self._configs: list[np.ndarray] = [self._start.copy()]
+        self._tip_errors: list[float] = []
+        self._deviations: list[float] = []
+        self._times: list[float] = []
+        self._outcomes: list[tuple[Outcome, str]] = []
+
+    @property
+    def steps(self) -> int:
+        """Steps taken since the reset."""
+        return len(self._points)
+
+    @property
+    def config(self) -> np.ndarray:
+        """The current configuration (3n,)."""
+        return self._configs[-1].copy()
+
+    @property
+    def last_point(self) -> np.ndarray:
+        """The last path point (the start configuration's tip before any step), (3,) mm."""
+        return self._last_point.copy()
+
+    @property
+    def error_mm(self) -> float:
+        """``Error_path`` so far: the largest ``d_k`` since the reset, mm (NaN before a step)."""
+        return max(self._deviations) if self._deviations else math.nan
+
+    def actuators(self, config: np.ndarray) -> np.ndarray:
+        """Actuator positions (a,) of ``config`` (3n,), mm from ``C_init``."""
+        return np.asarray(self._actuators.positions(config), dtype=float).reshape(-1)
+
+    # -- steps ------------------------------------------------------------------------------
+
+    def step(self, target: object) -> SessionStep:
+        """Take ``target`` (3,), mm, as the next path point ``Q_k``.
+
+        Raises:
+            ConfigurationError: ``target`` is not three finite numbers.
+            InvalidInputError: ``max_steps`` steps were taken since the reset.
+        """
+        point = _check_point(target)
+        if self.scene is not None and self._blocked(point):
+            return self._step_record(point, None, Outcome.BLOCKED, ())
+        if len(self._points) >= self.max_steps:
+            raise InvalidInputError(
+                f"the session holds its most steps ({self.max_steps}); reset to go on"
+            )
+        clock = time.perf_counter
+        began = clock()
+        result = self.planner.step(point)
+        elapsed = clock() - began
+        config = np.array(result.config, dtype=float)
+        outcome, flags = step_outcome(result, self.planner)
+        self._track.append(point)
+        forward_kinematics_kernel(config, self._joints, self._frames)
+        tip_error = float(np.linalg.norm(self._joints[-1] - point))
+        deviation = self._track.deviation(config)
+        self._points.append(point)
+        self._configs.append(config)
+        self._tip_errors.append(tip_error)
+        self._deviations.append(deviation)
+        self._times.append(elapsed)
+        limits = tuple(
+            (segment, name)
+            for segment, bits in enumerate(flags.tolist(), start=1)
+            for name in limit_names(bits)
+        )
+        self._outcomes.append((outcome, limits))
+        self._last_point = point
+        return self._step_record(point, (config, tip_error, deviation), outcome, limits)
+
+    def _step_record(
+        self,
+        point: np.ndarray,
+        measured: tuple[np.ndarray, float, float] | None,
+        outcome: Outcome,
+        limits: tuple[tuple[int, str], ...],
+    ) -> SessionStep:
+        if measured is None:  # not taken: the current state, measured against the point
+            config = self._configs[-1].copy()
+            tip_error = float(np.linalg.norm(_tip(config) - point))
+            deviation = self._deviations[-1] if self._deviations else 0.0
+        else:
+            config, tip_error, deviation = measured
+        clearance = None
+        if self.scene is not None:
+            from contiplan.obstacles.clearance import body_clearance
+
+            clearance = body_clearance(self.robot, config, self.scene)
+        return SessionStep(
+            step=len(self._points), target=point, config=config,
+            actuators=self.actuators(config), tip_error_mm=tip_error, deviation_mm=deviation,
+            clearance_mm=clearance, outcome=outcome, limits=limits,
+        )  # fmt: skip
+
+    def _blocked(self, point: np.ndarray) -> bool:
+        """Whether the tip's body at ``point`` would touch an obstacle (as ``track`` checks)."""
+        from contiplan.obstacles.clearance import point_distances
+
+        distance = point_distances(self.scene, point.reshape(1, 3))[0][0]
+        return bool(distance - self.robot.radius[-1] < 0)
+
+    def step_many(self, targets: object) -> list[SessionStep]:
+        """Take each of ``targets`` (m, 3), mm, as the next path point, in order.
+
+        Every target is checked before the first step is taken.
+        """
+        return [self.step(point) for point in _check_points(targets)]
+
+    def resampled(self, points: object) -> np.ndarray:
+        """The polyline from the last path point through ``points`` (m, 3), mm, resampled every
+        ``step_mm`` of arc length, its last point kept (as ``contiplan track`` resamples a CSV
+        path); shape (p, 3), empty for a polyline of zero length."""
+        vertices = np.vstack([self._last_point, _check_points(points)])
+        return resample_polyline(vertices, self.step_mm)
+
+    def follow(self, points: object) -> list[SessionStep]:
+        """Take the points of :meth:`resampled` as path points; returns their steps."""
+        return [self.step(point) for point in self.resampled(points)]
+
+    def toward(self, target: object) -> SessionStep | None:
+        """One path point ``step_mm`` from the last one toward ``target`` (3,), mm (the target
+        itself when nearer); None when the last path point is already there."""
+        goal = _check_point(target)
+        offset = goal - self._last_point
+        distance = float(np.linalg.norm(offset))
+        if distance <= 1e-9:
+            return None
+        return self.step(goal if distance <= self.step_mm else
+                         self._last_point + offset * (self.step_mm / distance))  # fmt: skip
+
+    # -- results ----------------------------------------------------------------------------
+
+    def result(self) -> TrackResult:
+        """The steps since the reset as a run (as ``track`` returns it)."""
+        configs = np.array(self._configs)
+        points = np.array(self._points).reshape(-1, 3)
+        status = "ok"
+        missed = [(k, o) for k, o in enumerate(self._outcomes, start=1) if o[0] != Outcome.OK]
+        if missed:
+            k, (outcome, limits) = missed[0]
+            reason = ", ".join(
+                f"segment {i} at {name}" for i, name in limits
+            ) or outcome.name.lower().replace("_", " ")
+            status = (
+                f"{len(missed)} of {len(points)} steps missed their point; the first, step {k}: "
+                f"tip {self._tip_errors[k - 1]:.3g} mm from the path point ({reason})"
+            )
+        extra: dict[str, Any] = {}
+        if self.scene is not None:
+            from contiplan.obstacles.report import clearance_report
+
+            extra = clearance_report(self.scene, self.planner, configs)
+        return TrackResult(
+            robot=self.robot,
+            planner=self.planner.name,
+            params=self.planner.params,
+            step_mm=self.step_mm,
+            path_points=points,
+            configs=configs,
+            tip_error_mm=np.array(self._tip_errors),
+            deviation_mm=np.array(self._deviations),
+            step_time_s=np.array(self._times),
+            status=status,
+            extra=extra,
+        )
+
+    def record(self, out: str | os.PathLike) -> FilePath:
+        """Write :meth:`result` to ``out`` atomically (see :func:`check_record_path`)."""
+        from contiplan.io import write_result
+
+        path = check_record_path(out)
+        write_result(path, self.result())
+        return path
+
+
+def _check_point(value: object) -> np.ndarray:
+    """Three finite numbers (not booleans) as an array (3,)."""
+    if (
+        not isinstance(value, list | tuple | np.ndarray)
+        or len(value) != 3
+        or any(isinstance(v, bool | np.bool_) for v in value)
+    ):
+        raise ConfigurationError(f"a target is three numbers [x, y, z] in mm, got {value!r:.80}")
+    try:
+        point = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"a target is three numbers [x, y, z] in mm, got {value!r:.80}")
+    if point.shape != (3,) or not np.all(np.isfinite(point)):
+        raise ConfigurationError(f"a target is three finite numbers, got {value!r:.80}")
+    return point
+
+
+def _check_points(values: object) -> np.ndarray:
+    """A non-empty sequence of targets as an array (m, 3)."""
+    if not isinstance(values, list | tuple | np.ndarray) or len(values) == 0:
+        raise ConfigurationError("targets is a non-empty list of [x, y, z] points")
+    return np.array([_check_point(v) for v in values]).reshape(-1, 3)
+
+
+def check_record_path(out: object) -> FilePath:
+    """A path a recording may be written to: a regular file (replaced) or a new name.
+
+    Refused: anything else that exists (a folder, a link, a device, a FIFO, a socket: never
+    replaced), a name whose folder does not exist, an empty name or one with a NUL byte.
+
+    Raises:
+        FileFormatError: With one line saying why.
+    """
+    if not isinstance(out, str | os.PathLike) or not str(out) or "\0" in str(out):
+        raise FileFormatError("out must be a file name")
+    path = FilePath(out)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise FileFormatError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        raise FileFormatError(f"refusing to write {path}: it exists and is not a regular file")
+    if not path.parent.is_dir():
+        raise FileFormatError(f"cannot write {path}: folder {path.parent} does not exist")
+    return path
