@@ -44,7 +44,7 @@ class NoActuators:
     def positions(self, configs: np.ndarray) -> np.ndarray:
         """Shape (m, 0) (or (0,) for one configuration)."""
         configs = np.asarray(configs, dtype=float)
-        return np.empty(configs.shape[:-1] + (0,))
+        return np.empty((*configs.shape[:-1], 0))
 
 
 def actuator_map(robot: Robot) -> Any:

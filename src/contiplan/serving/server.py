@@ -13,6 +13,7 @@ in the given folder.
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import signal
 import sys
@@ -64,7 +65,8 @@ class CurveKeys:
 
     def load(self) -> tuple[bytes, bytes]:
         """The server's ``(public, secret)`` keys; InvalidInputError when unusable."""
-        zmq = require_zmq()
+        require_zmq()
+        import zmq
         import zmq.auth
 
         if not self.clients.is_dir():
@@ -320,10 +322,9 @@ class Server:
                 reply = self.handle(identity, body[0])
             else:
                 reply = error_reply(ProtocolError("a request is one JSON object in one frame"))
-            try:
+            # A client whose queue is full (it stopped reading) loses this reply.
+            with contextlib.suppress(zmq.Again):
                 socket.send_multipart([*envelope, encode_reply(reply)], zmq.NOBLOCK)
-            except zmq.Again:
-                pass  # the client's queue is full (it stopped reading): its reply is dropped
 
     def serve_until_signalled(self, announce: Any = None) -> None:
         """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""

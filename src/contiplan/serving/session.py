@@ -376,7 +376,9 @@ def _check_point(value: object) -> np.ndarray:
     try:
         point = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigurationError(f"a target is three numbers [x, y, z] in mm, got {value!r:.80}")
+        raise ConfigurationError(
+            f"a target is three numbers [x, y, z] in mm, got {value!r:.80}"
+        ) from None
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise ConfigurationError(f"a target is three finite numbers, got {value!r:.80}")
     return point

@@ -1,0 +1,178 @@
+"""The steering session: same answers as an offline track, outcomes, resampling, recordings."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import numpy as np
+import pytest
+
+from contiplan.errors import ConfigurationError, FileFormatError, InvalidInputError
+from contiplan.io import read_result
+from contiplan.kinematics.pcc import joint_points
+from contiplan.metrics import deviations
+from contiplan.obstacles.clearance import body_clearance
+from contiplan.obstacles.loading import scene_from_dict
+from contiplan.paths.path import Path
+from contiplan.planners.registry import make_planner
+from contiplan.scenarios import SIM3_PATHS
+from contiplan.serving.session import Outcome, Session, check_record_path
+from contiplan.viz.run import load_run
+
+
+@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
+def test_steps_give_the_offline_track(sim3, planner):
+    """Path3 point by point gives exactly the configurations of ``track``, and the same
+    per-step tip errors and deviations (measured here independently of the planner)."""
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path3"], 2.0)
+    offline = make_planner(planner, sim3).track(path)
+    session = Session(sim3, planner)
+    steps = session.step_many(path.points)
+    configs = np.array([session.result().configs[0]] + [s.config for s in steps])
+    assert np.array_equal(configs, offline.configs)
+    assert [s.step for s in steps] == list(range(1, len(path) + 1))
+    assert all(s.outcome == Outcome.OK for s in steps)
+    np.testing.assert_allclose([s.deviation_mm for s in steps], offline.deviation_mm, atol=1e-12)
+    np.testing.assert_allclose([s.tip_error_mm for s in steps], offline.tip_error_mm, atol=1e-12)
+
+
+def test_follow_resamples_a_stream_as_track_resamples_a_csv_path(sim3):
+    """A polyline given whole gives exactly the points and configurations of the offline run of
+    that CSV path; given in two pieces (the boundary a vertex on a multiple of the step), each
+    resampled from the last path point, the same points up to rounding."""
+    start = joint_points(sim3.initial_config())[-1]
+    vertices = start + np.array([[0, 0, 0], [0, 0, 6], [8, 0, 6], [8, 5, 9.0]])
+    path = Path.from_polyline(sim3, vertices, 2.0)
+    offline = make_planner("pahf", sim3).track(path)
+    session = Session(sim3, "pahf")
+    steps = session.follow(vertices)
+    np.testing.assert_array_equal([s.target for s in steps], path.points)
+    assert np.array_equal(session.result().configs, offline.configs)
+    assert session.follow([vertices[-1]]) == []  # zero length: no step
+    session.reset()
+    pieces = session.follow(vertices[:3]) + session.follow(vertices[3:])
+    np.testing.assert_allclose([s.target for s in pieces], path.points, rtol=0, atol=1e-12)
+
+
+def test_toward_advances_one_step_at_a_time(sim3):
+    """toward() lays points step_mm apart on the line to the target, then the target itself."""
+    session = Session(sim3, "pahf", step_mm=2.0)
+    start = session.last_point
+    goal = start + np.array([3.0, 0.0, 4.0])  # 5 mm away
+    first = session.toward(goal)
+    np.testing.assert_allclose(first.target, start + 0.4 * (goal - start))
+    second = session.toward(goal)
+    np.testing.assert_allclose(np.linalg.norm(second.target - first.target), 2.0)
+    assert np.array_equal(session.toward(goal).target, goal)
+    assert session.toward(goal) is None
+    assert session.steps == 3
+
+
+def test_a_limit_is_reported_and_the_session_goes_on(sim3, tmp_path):
+    """Targets straight up beyond the robot's reach give LIMIT with the segments at
+    length_max; the session keeps stepping, and the recording says which step missed first."""
+    session = Session(sim3, "pahf")
+    top = session.last_point
+    steps = session.step_many([top + [0, 0, 2.0 * k] for k in range(1, 101)])
+    assert steps[0].outcome == Outcome.OK
+    missed = [s for s in steps if s.outcome != Outcome.OK]
+    assert missed and all(s.outcome == Outcome.LIMIT for s in missed)
+    # No configuration reaches above the base by more than the sum of length_max.
+    reach = 1 + int(np.sum(sim3.length_max - sim3.length_min) // 2)
+    assert {s.step for s in steps[reach - 1 :]} <= {s.step for s in missed}
+    assert all(s.limits for s in missed) and (3, "length_max") in missed[0].limits
+    assert missed[-1].tip_error_mm > 1.0
+    out = session.record(tmp_path / "limit.json")
+    data = read_result(out)
+    assert len(data["configs"]) == 101
+    assert data["status"].startswith(f"{len(missed)} of 100 steps missed their point; the first, "
+                                      f"step {missed[0].step}")  # fmt: skip
+    np.testing.assert_allclose(
+        data["deviation_mm"], deviations(np.array(data["configs"]), data["path_points"]), atol=1e-9
+    )
+
+
+def test_obstacles_block_a_target_and_report_clearance(sim3):
+    """A target inside a sphere is BLOCKED and not taken; other steps report the body's
+    clearance as body_clearance computes it; the recording holds the scene and clearances."""
+    scene = scene_from_dict(
+        {"safe_distance": 2.0, "sphere": [{"center": [0.0, 0.0, 200.0], "radius": 10.0}]}
+    )
+    session = Session(sim3, "pahf", scene=scene)
+    top = session.last_point
+    step = session.step(top + [0, 0, 2.0])
+    assert step.outcome == Outcome.OK
+    assert step.clearance_mm == pytest.approx(body_clearance(sim3, step.config, scene))
+    blocked = session.step([0.0, 0.0, 195.0])
+    assert blocked.outcome == Outcome.BLOCKED
+    assert blocked.step == 1 and np.array_equal(blocked.config, step.config)
+    result = session.result()
+    assert len(result.configs) == 2
+    assert result.extra["clearance_mm"] == pytest.approx([step.clearance_mm])
+
+
+def test_bad_targets_and_options_are_refused(sim3):
+    """NaN, inf, booleans, wrong lengths, a robot mismatch, options for an object planner."""
+    session = Session(sim3, "pahf")
+    for bad in ([1.0, 2.0], [0.0, 0.0, float("nan")], [0.0, float("inf"), 1.0], [True, 0, 0],
+                "abc", [[1, 2, 3]], None):  # fmt: skip
+        with pytest.raises(ConfigurationError):
+            session.step(bad)
+    with pytest.raises(ConfigurationError):
+        session.step_many([])
+    with pytest.raises(ConfigurationError):
+        session.reset([1.0, 2.0])
+    assert session.steps == 0
+    with pytest.raises(InvalidInputError, match="another robot"):
+        Session("proto2", make_planner("pahf", sim3))
+    with pytest.raises(InvalidInputError, match="params"):
+        Session(sim3, make_planner("pahf", sim3), params={"iv": [0, 0, 0]})
+
+
+def test_max_steps_bounds_a_session(sim3):
+    session = Session(sim3, "pahf", max_steps=3)
+    top = session.last_point
+    session.step_many([top + [0, 0, 1.0], top + [0, 0, 2.0], top + [0, 0, 3.0]])
+    with pytest.raises(InvalidInputError, match="reset"):
+        session.step(top + [0, 0, 4.0])
+    session.reset()
+    assert session.step(top + [0, 0, 1.0]).step == 1
+
+
+def test_recording_is_a_result_file_the_viewer_reads(sim3, tmp_path):
+    session = Session(sim3, "pahf-refine")
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path1"], 2.0)
+    session.step_many(path.points)
+    out = session.record(tmp_path / "run.json")
+    run = load_run(out)
+    assert run.steps == len(path) and run.status == "ok"
+    np.testing.assert_array_equal(run.path_points, path.points)
+    assert run.planner == "pahf-refine"
+    assert not [name for name in os.listdir(tmp_path) if name.endswith(".tmp")]
+
+
+def test_record_paths_other_than_regular_files_are_refused(tmp_path):
+    """A new name or a regular file is accepted; a folder, a link, a FIFO, a socket, a device,
+    a missing folder or an empty name is not (and is left as it was)."""
+    new = tmp_path / "new.json"
+    assert check_record_path(new) == new
+    regular = tmp_path / "old.json"
+    regular.write_text("x")
+    assert check_record_path(str(regular)) == regular
+    link = tmp_path / "link.json"
+    link.symlink_to(regular)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    unix = socket.socket(socket.AF_UNIX)
+    unix.bind(str(tmp_path / "sock"))
+    try:
+        for bad in (tmp_path, link, fifo, tmp_path / "sock", "/dev/null"):
+            with pytest.raises(FileFormatError, match="not a regular file"):
+                check_record_path(bad)
+    finally:
+        unix.close()
+    for bad in (tmp_path / "missing" / "r.json", "", "a\0b", 5):
+        with pytest.raises(FileFormatError):
+            check_record_path(bad)
+    assert link.is_symlink() and regular.read_text() == "x"
