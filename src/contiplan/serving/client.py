@@ -96,10 +96,12 @@ class Client:
         """Have the server write the session as a result file at ``out`` (its file system)."""
         return self.request({"op": "record", "out": os.fspath(out)})
 
-    def close(self) -> None:
-        """End the session (the server flushes its recording) and close the socket."""
+    def close(self, end_session: bool = True) -> None:
+        """Close the socket, first ending the session (the server flushes its recording)
+        unless ``end_session`` is false (the server then frees it after its idle timeout)."""
         try:
-            self.request({"op": "close"})
+            if end_session:
+                self.request({"op": "close"})
         finally:
             self._socket.close(linger=0)
 

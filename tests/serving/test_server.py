@@ -1,0 +1,281 @@
+"""``contiplan serve`` over its socket: the protocol, bad input, timeouts, signals, CURVE."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+zmq = pytest.importorskip("zmq", reason="pyzmq is not installed")
+
+from contiplan.errors import InvalidInputError, ServingError  # noqa: E402
+from contiplan.io import read_result  # noqa: E402
+from contiplan.paths.path import Path  # noqa: E402
+from contiplan.planners.registry import make_planner  # noqa: E402
+from contiplan.scenarios import SIM3_PATHS  # noqa: E402
+from contiplan.serving import Client, CurveKeys, Server  # noqa: E402
+from contiplan.serving.server import check_bind, is_loopback_endpoint, serve_in_thread  # noqa: E402
+
+LOCAL = "tcp://127.0.0.1:*"
+
+
+def _start(**options):
+    server = Server("sim3", options.pop("planner", "pahf"), bind=options.pop("bind", LOCAL),
+                    **options)  # fmt: skip
+    thread = serve_in_thread(server)
+    return server, thread
+
+
+@pytest.fixture
+def server():
+    server, thread = _start()
+    yield server
+    server.stop()
+    thread.join(10)
+
+
+def _req(endpoint: str):
+    socket = zmq.Context.instance().socket(zmq.REQ)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.connect(endpoint)
+    return socket
+
+
+def _ask(socket, payload: bytes, timeout_ms: int = 5000) -> dict:
+    socket.send(payload)
+    assert socket.poll(timeout_ms), f"no reply to {payload[:60]!r}"
+    return json.loads(socket.recv())
+
+
+@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
+def test_a_socket_session_gives_the_offline_track(planner):
+    """Path3 through the socket (step by step, then step_many after a reset) gives exactly the
+    configurations of an offline ``track`` of the same points (JSON floats round-trip)."""
+    server, thread = _start(planner=planner)
+    try:
+        robot = server._session_args[0]
+        path = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0)
+        offline = make_planner(planner, robot).track(path)
+        with Client(server.endpoint) as client:
+            start = client.reset()["config"]
+            replies = [client.step(point) for point in path.points]
+            assert np.array_equal(np.array([start] + [r["config"] for r in replies]),
+                                  offline.configs)  # fmt: skip
+            assert [r["step"] for r in replies] == list(range(1, len(path) + 1))
+            assert {r["outcome"] for r in replies} == {"ok"}
+            np.testing.assert_allclose([r["deviation_mm"] for r in replies],
+                                       offline.deviation_mm, atol=1e-12)  # fmt: skip
+            client.reset()
+            many = client.step_many(path.points)
+            assert np.array_equal(np.array([start] + [r["config"] for r in many]),
+                                  offline.configs)  # fmt: skip
+            assert client.state()["step"] == len(path)
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_bad_requests_get_one_line_errors_and_the_session_survives(server):
+    """Malformed JSON, unknown ops and fields, NaN/inf, booleans, wrong lengths: each is
+    answered by {"ok": false, "error": one line}; nothing is stepped; then a step works."""
+    socket = _req(server.endpoint)
+    bad = [
+        b"{", b"", b"[1, 2]", b'"step"', b"\xff\xfe\x00", b'{"op": 3}', b'{"target": [0, 0, 1]}',
+        b'{"op": "fly"}', b'{"op": "step"}', b'{"op": "step", "taget": [0, 0, 171]}',
+        b'{"op": "step", "target": [NaN, 0, 171]}', b'{"op": "step", "target": [0, Infinity, 171]}',
+        b'{"op": "step", "target": [0, 0, 1e999]}', b'{"op": "step", "target": [0, 0]}',
+        b'{"op": "step", "target": [0, 0, 171, 1]}', b'{"op": "step", "target": [true, 0, 171]}',
+        b'{"op": "step", "target": "0,0,171"}', b'{"op": "step_many", "targets": []}',
+        b'{"op": "step_many", "targets": [[0, 0, 171], [0, 0]]}',
+        b'{"op": "step_many", "targets": [[0, 0, 171]], "resample": 1}',
+        b'{"op": "reset", "config": [1, 2, 3]}', b'{"op": "reset", "config": [50, 60, 60, 0, 0, 0, 0, 0, -1]}',
+        b'{"op": "record"}', b'{"op": "record", "out": 7}', b'{"op": "state", "id": [1]}',
+        b'{"op": "step", "target": [0, 0, 171]' + b"]" * 100_000, b"[" * 100_000,
+    ]  # fmt: skip
+    for payload in bad:
+        reply = _ask(socket, payload)
+        assert reply["ok"] is False and isinstance(reply["error"], str), payload
+        assert "\n" not in reply["error"] and reply["error"], payload
+    assert _ask(socket, b'{"op": "state"}')["step"] == 0
+    reply = _ask(socket, b'{"op": "step", "target": [0, 0, 172], "id": "a"}')
+    assert reply["ok"] and reply["step"] == 1 and reply["id"] == "a"
+
+
+def test_ten_thousand_random_byte_strings(server):
+    """10,000 random byte strings from one client each get an error reply, while another
+    client is served between them."""
+    rng = np.random.default_rng(0)
+    noisy, steady = _req(server.endpoint), _req(server.endpoint)
+    top = 170.0
+    for index in range(10_000):
+        payload = rng.integers(0, 256, size=int(rng.integers(0, 200)), dtype=np.uint8).tobytes()
+        reply = _ask(noisy, payload)
+        assert reply["ok"] is False, payload
+        if index % 1000 == 0:
+            top += 2.0
+            assert _ask(steady, json.dumps({"op": "step", "target": [0, 0, top]}).encode())["ok"]
+    assert _ask(steady, b'{"op": "state"}')["step"] == 10
+
+
+def test_oversized_messages_are_dropped_and_others_served(server):
+    """A 2 MB request is dropped (no reply; libzmq disconnects its sender); a request of under
+    1 MB that is too long a list gets an error; another client is served throughout."""
+    big, other = _req(server.endpoint), _req(server.endpoint)
+    big.send(b'{"op": "state", "pad": "' + b"x" * (2 << 20) + b'"}')
+    assert not big.poll(1500)
+    assert _ask(other, b'{"op": "state"}')["ok"]
+    many = json.dumps({"op": "step_many", "targets": [[0, 0, 172]] * 20_000}).encode()
+    assert len(many) < 1 << 20
+    reply = _ask(_req(server.endpoint), many)
+    assert not reply["ok"] and "at most 10000" in reply["error"]
+    assert _ask(other, b'{"op": "step", "target": [0, 0, 172]}')["step"] == 1
+
+
+def test_a_dealer_client_and_multipart_messages():
+    """A DEALER client without the REQ delimiter is answered; a two-frame request is an error."""
+    server, thread = _start()
+    try:
+        dealer = zmq.Context.instance().socket(zmq.DEALER)
+        dealer.setsockopt(zmq.LINGER, 0)
+        dealer.connect(server.endpoint)
+        dealer.send(b'{"op": "state", "id": 9}')
+        assert dealer.poll(5000)
+        assert json.loads(dealer.recv())["id"] == 9
+        dealer.send_multipart([b'{"op": "state"}', b'{"op": "state"}'])
+        assert dealer.poll(5000)
+        assert "one frame" in json.loads(dealer.recv())["error"]
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_a_silent_client_is_freed_and_its_recording_flushed(tmp_path):
+    """After idle_timeout_s without a request the session is gone, its recording rewritten with
+    every step; a closed client's session is freed at once."""
+    server, thread = _start(idle_timeout_s=0.5)
+    try:
+        out = tmp_path / "idle.json"
+        socket = _req(server.endpoint)
+        assert _ask(socket, json.dumps({"op": "record", "out": str(out)}).encode())["steps"] == 0
+        assert _ask(socket, b'{"op": "step", "target": [0, 0, 172]}')["ok"]
+        assert len(server.clients) == 1
+        deadline = time.monotonic() + 10
+        while server.clients and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not server.clients
+        assert len(read_result(out)["configs"]) == 2
+        # The same client again gets a fresh session.
+        assert _ask(socket, b'{"op": "state"}')["step"] == 0
+        assert _ask(socket, b'{"op": "close"}') == {"ok": True, "closed": True}
+        assert not server.clients
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_record_refuses_special_files(server, tmp_path):
+    socket = _req(server.endpoint)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for target in (fifo, tmp_path, "/dev/null", tmp_path / "no" / "r.json"):
+        reply = _ask(socket, json.dumps({"op": "record", "out": str(target)}).encode())
+        assert not reply["ok"], target
+    assert fifo.exists() and not (tmp_path / "no").exists()
+
+
+def test_too_many_clients_are_refused():
+    server, thread = _start(max_clients=2)
+    try:
+        replies = [_ask(_req(server.endpoint), b'{"op": "state"}') for _ in range(3)]
+        assert [r["ok"] for r in replies] == [True, True, False]
+        assert "at most 2 clients" in replies[2]["error"]
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_client_raises_serving_errors(server):
+    with Client(server.endpoint, timeout_s=5) as client:
+        with pytest.raises(ServingError, match="three"):
+            client.request({"op": "step", "target": [1, 2]})
+        assert client.step([0, 0, 172])["step"] == 1
+    with pytest.raises(ServingError, match="no reply"):
+        Client("tcp://127.0.0.1:9", timeout_s=0.3).state()
+
+
+def test_sigterm_ends_the_server_and_flushes_recordings(tmp_path):
+    """`contiplan serve` exits 0 on SIGTERM, having written the recording with every step."""
+    out = tmp_path / "rec.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner", "pahf",
+         "--bind", LOCAL],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("serving pahf on tcp://127.0.0.1:"), line
+        endpoint = line.split()[3]
+        client = Client(endpoint)
+        client.record(out)
+        for k in range(1, 4):
+            client.step([0, 0, 170 + 2.0 * k])
+        assert len(read_result(out)["configs"]) == 1  # written when asked: no steps then
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(30) == 0
+        client.close(end_session=False)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert len(read_result(out)["configs"]) == 4
+    assert process.stderr.read() == ""
+
+
+def test_binds_stay_on_loopback_without_curve(tmp_path):
+    for endpoint in ("tcp://127.0.0.1:5555", "tcp://[::1]:5555", "tcp://localhost:1", "ipc:///x"):
+        assert is_loopback_endpoint(endpoint)
+        assert check_bind(endpoint, False, None) == endpoint
+    for endpoint in ("tcp://0.0.0.0:5555", "tcp://*:5555", "tcp://eth0:5555", "tcp://10.0.0.1:1"):
+        assert not is_loopback_endpoint(endpoint)
+        with pytest.raises(InvalidInputError, match="loopback"):
+            check_bind(endpoint, False, None)
+    with pytest.raises(InvalidInputError, match="CURVE"):
+        check_bind("tcp://0.0.0.0:5555", True, None)
+    with pytest.raises(InvalidInputError, match="endpoint"):
+        check_bind("127.0.0.1:5555", False, None)
+
+
+def test_curve_lets_in_only_known_clients(tmp_path):
+    """With --allow-remote and CURVE keys the server binds every interface; a client with an
+    allowed key is answered, one with an unknown key or none is not."""
+    import zmq.auth
+
+    if not zmq.has("curve"):
+        pytest.skip("libzmq without CURVE")
+    keys, allowed = tmp_path / "keys", tmp_path / "allowed"
+    keys.mkdir()
+    allowed.mkdir()
+    _, server_secret = zmq.auth.create_certificates(keys, "server")
+    client_public, client_secret = zmq.auth.create_certificates(keys, "client")
+    _, stranger_secret = zmq.auth.create_certificates(keys, "stranger")
+    os.replace(client_public, allowed / "client.key")
+    server_public = keys / "server.key"
+    curve = CurveKeys(tmp_path / "keys" / "server.key_secret", allowed)
+    server, thread = _start(bind="tcp://0.0.0.0:*", allow_remote=True, curve=curve)
+    try:
+        endpoint = "tcp://127.0.0.1:" + server.endpoint.rsplit(":", 1)[1]
+        with Client(endpoint, curve=(client_secret, server_public)) as client:
+            assert client.step([0, 0, 172])["step"] == 1
+        with pytest.raises(ServingError, match="no reply"):
+            Client(endpoint, timeout_s=1, curve=(stranger_secret, server_public)).state()
+        with pytest.raises(ServingError, match="no reply"):
+            Client(endpoint, timeout_s=1).state()
+    finally:
+        server.stop()
+        thread.join(10)
