@@ -94,7 +94,8 @@ def test_bad_requests_get_one_line_errors_and_the_session_survives(server):
         b'{"op": "step", "target": "0,0,171"}', b'{"op": "step_many", "targets": []}',
         b'{"op": "step_many", "targets": [[0, 0, 171], [0, 0]]}',
         b'{"op": "step_many", "targets": [[0, 0, 171]], "resample": 1}',
-        b'{"op": "reset", "config": [1, 2, 3]}', b'{"op": "reset", "config": [50, 60, 60, 0, 0, 0, 0, 0, -1]}',
+        b'{"op": "reset", "config": [1, 2, 3]}',
+        b'{"op": "reset", "config": [50, 60, 60, 0, 0, 0, 0, 0, -1]}',
         b'{"op": "record"}', b'{"op": "record", "out": 7}', b'{"op": "state", "id": [1]}',
         b'{"op": "step", "target": [0, 0, 171]' + b"]" * 100_000, b"[" * 100_000,
     ]  # fmt: skip
@@ -261,7 +262,7 @@ def test_curve_lets_in_only_known_clients(tmp_path):
     keys, allowed = tmp_path / "keys", tmp_path / "allowed"
     keys.mkdir()
     allowed.mkdir()
-    _, server_secret = zmq.auth.create_certificates(keys, "server")
+    zmq.auth.create_certificates(keys, "server")
     client_public, client_secret = zmq.auth.create_certificates(keys, "client")
     _, stranger_secret = zmq.auth.create_certificates(keys, "stranger")
     os.replace(client_public, allowed / "client.key")

@@ -20,6 +20,8 @@ from contiplan.scenarios import SIM3_PATHS
 from contiplan.serving.session import Outcome, Session, check_record_path
 from contiplan.viz.run import load_run
 
+UP = np.array([0.0, 0.0, 1.0])
+
 
 @pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
 def test_steps_give_the_offline_track(sim3, planner):
@@ -74,7 +76,7 @@ def test_a_limit_is_reported_and_the_session_goes_on(sim3, tmp_path):
     length_max; the session keeps stepping, and the recording says which step missed first."""
     session = Session(sim3, "pahf")
     top = session.last_point
-    steps = session.step_many([top + [0, 0, 2.0 * k] for k in range(1, 101)])
+    steps = session.step_many([top + 2.0 * k * UP for k in range(1, 101)])
     assert steps[0].outcome == Outcome.OK
     missed = [s for s in steps if s.outcome != Outcome.OK]
     assert missed and all(s.outcome == Outcome.LIMIT for s in missed)
@@ -101,7 +103,7 @@ def test_obstacles_block_a_target_and_report_clearance(sim3):
     )
     session = Session(sim3, "pahf", scene=scene)
     top = session.last_point
-    step = session.step(top + [0, 0, 2.0])
+    step = session.step(top + 2.0 * UP)
     assert step.outcome == Outcome.OK
     assert step.clearance_mm == pytest.approx(body_clearance(sim3, step.config, scene))
     blocked = session.step([0.0, 0.0, 195.0])
@@ -133,11 +135,11 @@ def test_bad_targets_and_options_are_refused(sim3):
 def test_max_steps_bounds_a_session(sim3):
     session = Session(sim3, "pahf", max_steps=3)
     top = session.last_point
-    session.step_many([top + [0, 0, 1.0], top + [0, 0, 2.0], top + [0, 0, 3.0]])
+    session.step_many([top + 1.0 * UP, top + 2.0 * UP, top + 3.0 * UP])
     with pytest.raises(InvalidInputError, match="reset"):
-        session.step(top + [0, 0, 4.0])
+        session.step(top + 4.0 * UP)
     session.reset()
-    assert session.step(top + [0, 0, 1.0]).step == 1
+    assert session.step(top + 1.0 * UP).step == 1
 
 
 def test_recording_is_a_result_file_the_viewer_reads(sim3, tmp_path):
