@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
                 threading.Thread(
                     target=_drive,
                     args=(zmq, endpoint, points, args.client_rate, args.duration, run),
-                )  # fmt: skip
+                )
                 for run in runs
             ]
             for thread in threads:
