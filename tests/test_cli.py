@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from contiplan.cli import main
+from contiplan.kinematics.robot import BUILTIN_ROBOTS
 
 PATH1 = "pcc:60,0,0,0,1.2566370614,0"
 
@@ -144,12 +145,21 @@ def test_bad_csv_paths_exit_2(tmp_path, capsys, content):
 
 
 def test_unreachable_path_still_writes_a_result(tmp_path):
-    """A path beyond the length limits writes a result whose status says where it stopped."""
+    """A path beyond the length limits writes a result whose stop object says where and why.
+
+    sim3 straight up: the tip reaches sum(length_max); the first point beyond it, in 2 mm
+    steps from the initial tip height, is where the run stops, every segment at length_max.
+    """
     out = tmp_path / "r.json"
     args = ["track", "--robot", "sim3", "--path", "pcc:400,0,0", "--planner", "pahf"]
     assert main([*args, "--iv", "0,0,0", "--out", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["status"].startswith("stopped at step")
+    sim3 = BUILTIN_ROBOTS["sim3"]
+    start_height = sim3.initial_config()[: sim3.n].sum()
+    step = int((sim3.length_max.sum() - start_height) // 2.0) + 1
+    limits = [{"segment": i + 1, "limit": "length_max"} for i in range(sim3.n)]
+    assert data["stop"] == {"step": step, "reason": "limit", "limits": limits}
+    assert data["status"] != "ok"
     assert len(data["configs"]) == len(data["tip_error_mm"]) + 1 < len(data["path_points"]) + 1
 
 

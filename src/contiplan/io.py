@@ -11,6 +11,7 @@ from typing import Any
 
 from contiplan.errors import FileFormatError
 from contiplan.planners.base import RESULT_FORMAT, TrackResult
+from contiplan.planners.outcome import Stop
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -69,8 +70,18 @@ def write_result(path: str | os.PathLike, result: TrackResult) -> None:
     write_json(path, result.to_dict())
 
 
+def result_stop(data: dict[str, Any], source: str = "result") -> Stop | None:
+    """The ``stop`` of a result object: None when the run completed or the file has no ``stop``
+    (files written before it existed); FileFormatError when it is malformed."""
+    try:
+        return Stop.from_dict(data.get("stop"))
+    except FileFormatError as exc:
+        raise FileFormatError(f"result file {source}: {exc}") from None
+
+
 def read_result(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a ``contiplan.track/1`` file; raises FileFormatError for anything else."""
+    """Read a ``contiplan.track/1`` file; raises FileFormatError for anything else (including a
+    malformed ``stop`` object; a file without one, as older versions wrote, is accepted)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -83,4 +94,5 @@ def read_result(path: str | os.PathLike) -> dict[str, Any]:
         raise FileFormatError(
             f"result file {path} is not a {RESULT_FORMAT} file (format: {found!r})"
         )
+    result_stop(data, str(path))
     return data

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from contiplan.experiments.fig9 import SCENARIOS, reproduce, run_scenario
+from contiplan.planners.outcome import Outcome
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,8 @@ def test_tip_on_every_point(results, name):
 def test_p7p8_reaches_the_edge_of_reach(results):
     """P7P8 ends at proto2's reach: both runs stop before its end and say so."""
     for run in results["P7P8"].values():
-        assert not run.completed and "length_max" in run.status
+        assert not run.completed and run.outcome == Outcome.LIMIT
+        assert "length_max" in {limit.limit for limit in run.stop.limits}
         assert len(run.deviation_mm) > 0.8 * len(run.path_points)
 
 

@@ -74,4 +74,4 @@ def test_blocked_path_is_a_result(tmp_path):
     status, out = run(tmp_path, "safe_distance = 5\n[[sphere]]\ncenter = [20,0,215]\nradius = 4\n")
     assert status == 0
     data = json.loads(out.read_text())
-    assert data["status"].startswith("blocked: path point 21 of 80")
+    assert data["stop"] == {"step": 21, "reason": "blocked", "limits": []}

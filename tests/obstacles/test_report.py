@@ -11,6 +11,7 @@ from contiplan.obstacles.loading import load_scene
 from contiplan.obstacles.report import accepts_scene, path_blockage
 from contiplan.obstacles.scene import Box, Scene, Sphere
 from contiplan.paths.path import Path
+from contiplan.planners.outcome import Outcome, Stop
 from contiplan.planners.pahf import PAHF
 from contiplan.planners.registry import planner_class
 from contiplan.scenarios import SIM3_PATHS
@@ -69,11 +70,10 @@ def test_blocked_path_stops_with_status(sim3, path4):
     point = path4.points[30]
     scene = Scene((Sphere(point, 3.0),), safe_distance=2.0)
     result = PAHF(sim3, scene=scene).track(path4)
-    assert result.status.startswith("blocked: path point ")
-    k = int(result.status.split()[3])
-    assert len(result.deviation_mm) == k - 1
     distances = np.linalg.norm(path4.points - point, axis=1) - 3.0 - 5.0
-    assert k - 1 == int(np.flatnonzero(distances < 0)[0])
+    k = int(np.flatnonzero(distances < 0)[0]) + 1
+    assert result.stop == Stop(k, Outcome.BLOCKED, ()) and result.outcome == Outcome.BLOCKED
+    assert len(result.deviation_mm) == k - 1
     assert "sphere #1" in result.status
 
 

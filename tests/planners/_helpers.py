@@ -11,10 +11,12 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from contiplan.kinematics.arcfit import LIMIT_LENGTH_MAX, LIMIT_NONE
 from contiplan.kinematics.pcc import joint_points
 from contiplan.kinematics.robot import Robot, Segment, check_config
 from contiplan.paths.path import Path
 from contiplan.planners.base import Planner
+from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import make_planner
 from contiplan.scenarios import SIM3_PATHS
 
@@ -51,17 +53,23 @@ def assert_one_segment_target_reached(
     result = planner.step(target)
     check_config(ONE_SEGMENT, result.config)
     assert np.linalg.norm(joint_points(result.config)[-1] - target) <= 1e-3
-    assert result.limit == ""
+    assert result.outcome == Outcome.OK and result.limit == ""
+    np.testing.assert_array_equal(result.limit_flags, [LIMIT_NONE])
 
 
 def assert_unreachable_target_reported(planner: Planner, iterations: int) -> None:
-    """On UNREACHABLE_TARGET the tip error is the true one (30 mm) and the reason names it."""
+    """On UNREACHABLE_TARGET the tip error is the true one (30 mm), after the whole iteration
+    budget, and the outcome is LIMIT with the segment's length_max flag (straight, so not at
+    theta_max)."""
     target = UNREACHABLE_TARGET
     result = planner.step(target)
     true_error = np.linalg.norm(joint_points(result.config)[-1] - target)
     assert result.tip_error_mm == pytest.approx(true_error, abs=1e-9)
     assert result.tip_error_mm == pytest.approx(30.0, abs=1e-6)
-    assert "length_max" in result.limit and f"{iterations} iterations" in result.limit
+    assert planner.iterations_ == iterations
+    assert result.outcome == Outcome.LIMIT
+    np.testing.assert_array_equal(result.limit_flags, [LIMIT_LENGTH_MAX])
+    assert result.limit == "segment 1 at length_max"
 
 
 def assert_bending_limit_respected(planner_class: type[Planner], sim3: Robot) -> None:

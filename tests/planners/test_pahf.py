@@ -11,6 +11,7 @@ from contiplan.errors import PlannerError
 from contiplan.kinematics.pcc import joint_points
 from contiplan.kinematics.robot import Robot, Segment, wrap_angle
 from contiplan.paths.path import Path
+from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
 from contiplan.planners.pahf import PAHF
 from contiplan.scenarios import SIM3_PATHS, TABLE2_IVS
 
@@ -100,12 +101,16 @@ def test_streaming_from_a_given_configuration(sim3):
 
 
 def test_path_beyond_the_length_limits_stops_with_a_status():
-    """A path longer than the robot can grow stops where the tip cannot follow and says why."""
+    """A path longer than the robot can grow stops where the tip cannot follow and says why.
+
+    Straight up from 100 mm in 2 mm steps, two segments of at most 60 mm: Q_10 (120 mm) is the
+    last point in reach, so the run stops at step 11 with both segments at length_max.
+    """
     robot = Robot((Segment(50.0, 60.0), Segment(50.0, 60.0)))
     result = PAHF(robot, iv=(0, 0, 0)).track(Path.from_pcc(robot, [40.0, 0.0, 0.0]))
-    assert not result.completed
-    assert "stopped at step 11 of 20" in result.status
-    assert "length_max" in result.status
+    assert not result.completed and result.outcome == Outcome.LIMIT
+    limits = (SegmentLimit(1, "length_max"), SegmentLimit(2, "length_max"))
+    assert result.stop == Stop(11, Outcome.LIMIT, limits)
     assert len(result.configs) == 12 and result.tip_error_mm[-1] > 1e-6
     assert np.all(result.tip_error_mm[:-1] < 1e-6)
     assert np.all(result.configs[:, :2] <= 60.0 + 1e-9)

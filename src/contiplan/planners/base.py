@@ -17,11 +17,11 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from contiplan.errors import ConfigurationError, PlannerError
-from contiplan.kinematics.arcfit import limit_names
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot, check_config, wrap_angle
 from contiplan.metrics import deviations, timing_summary, tip_errors
 from contiplan.paths.path import Path
+from contiplan.planners.outcome import Outcome, Stop, describe_limits, segment_limits
 
 RESULT_FORMAT = "contiplan.track/1"
 
@@ -32,21 +32,21 @@ class StepResult(NamedTuple):
     Attributes:
         config: The new configuration ``[L.., phi.., theta..]``, shape (3n,).
         tip_error_mm: ``|P_n - Q_k|`` as the planner computed it, mm.
-        limit: Empty when no limit was hit; else which limit bound the answer.
+        outcome: :attr:`Outcome.OK` when the tip is within the planner's ``tip_tolerance_mm``
+            of ``Q_k``; else :attr:`Outcome.LIMIT` or :attr:`Outcome.NOT_CONVERGED`.
+        limit_flags: Per-segment ``LIMIT_*`` bit masks (n,) int64 of the limits the answer
+            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none.
     """
 
     config: np.ndarray
     tip_error_mm: float
-    limit: str
+    outcome: Outcome
+    limit_flags: np.ndarray
 
-
-def describe_limits(limit_flags: np.ndarray) -> str:
-    """Human-readable list of clamped limits from per-segment ``LIMIT_*`` bit masks (n,)."""
-    return ", ".join(
-        f"segment {i + 1} at {' and '.join(limit_names(int(flags)))}"
-        for i, flags in enumerate(limit_flags)
-        if flags
-    )
+    @property
+    def limit(self) -> str:
+        """Prose for people: which limits the answer sits on (empty when none)."""
+        return describe_limits(self.limit_flags)
 
 
 class Planner(abc.ABC):
@@ -158,7 +158,8 @@ class TrackResult:
         tip_error_mm: ``|P_n - Q_k|`` per step, shape (k,), mm.
         deviation_mm: ``d_k`` per step, shape (k,), mm.
         step_time_s: Wall time of each planner update, shape (k,), s.
-        status: ``"ok"``, or why the run stopped early.
+        status: ``"ok"``, or why the run stopped early (prose for people).
+        stop: Where and why the run stopped early, as data; None when it completed.
         extra: Further JSON-ready fields (e.g. clearance) written at the top level.
     """
 
@@ -172,7 +173,13 @@ class TrackResult:
     deviation_mm: np.ndarray
     step_time_s: np.ndarray
     status: str = "ok"
+    stop: Stop | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def outcome(self) -> Outcome:
+        """:attr:`Outcome.OK` when the run completed, else the stop's reason."""
+        return Outcome.OK if self.stop is None else self.stop.reason
 
     @property
     def error_mm(self) -> float:
@@ -187,7 +194,7 @@ class TrackResult:
     @property
     def completed(self) -> bool:
         """Whether the tip reached every path point."""
-        return self.status == "ok"
+        return self.stop is None
 
     @property
     def step_time_summary(self) -> dict[str, float]:
@@ -212,6 +219,7 @@ class TrackResult:
             "mean_deviation_mm": self.mean_deviation_mm,
             "step_time_s": self.step_time_summary,
             "status": self.status,
+            "stop": None if self.stop is None else self.stop.to_dict(),
         }
         data.update(self.extra)
         return data
@@ -227,8 +235,9 @@ def track(
     """Run ``planner`` along ``path`` from ``config`` (default the initial configuration).
 
     One warm-up step (then a reset) keeps JIT compilation out of the timings. The run stops at
-    the first step whose tip misses its point by more than the planner's tolerance; the status
-    says where and why. Deviations and tip errors are measured here, not taken from the planner.
+    the first step whose outcome is not :attr:`Outcome.OK` (its tip misses the point by more than
+    the planner's tolerance); ``stop`` says where and why, ``status`` in prose. Deviations and
+    tip errors are measured here, not taken from the planner.
 
     Args:
         planner: The planner (its state is reset).
@@ -256,6 +265,7 @@ def track(
     configs = [planner.config_.copy()]
     times = []
     status = "ok"
+    stop = None
     points = path.points
     iterator = range(len(points))
     if progress:
@@ -266,12 +276,14 @@ def track(
     for k in iterator:
         if blocked is not None and k == blocked[0]:
             status = blocked[1]
+            stop = Stop(k + 1, Outcome.BLOCKED)
             break
         start = clock()
         result = planner.step(points[k])
         times.append(clock() - start)
         configs.append(np.array(result.config, dtype=float))
-        if not result.tip_error_mm <= planner.tip_tolerance_mm:
+        if result.outcome != Outcome.OK:
+            stop = Stop(k + 1, Outcome(result.outcome), segment_limits(result.limit_flags))
             reason = result.limit or "the planner did not converge"
             status = (
                 f"stopped at step {k + 1} of {len(points)}: tip {result.tip_error_mm:.3g} mm "
@@ -295,5 +307,6 @@ def track(
         deviation_mm=deviations(configs_array, points),
         step_time_s=np.array(times),
         status=status,
+        stop=stop,
         extra=extra,
     )

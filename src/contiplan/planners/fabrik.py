@@ -244,7 +244,7 @@ class IterativeTipPlanner(JointStatePlanner):
             self._length_max, self._theta_max, self.tolerance_mm, self.max_iterations,
             self._forward, self._best, self._limits,
         )  # fmt: skip
-        return iterative_step_result(self, tip_error, self.iterations_, self.tolerance_mm)
+        return iterative_step_result(self, tip_error, self.tolerance_mm)
 
 
 @register

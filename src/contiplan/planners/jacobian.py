@@ -270,4 +270,4 @@ class JacobianDLS(JointStatePlanner):
             self._length_max, self._theta_max, self.damping, self.tolerance_mm,
             self.max_iterations, self._jac, self._best,
         )  # fmt: skip
-        return iterative_step_result(self, tip_error, self.iterations_, self.tolerance_mm)
+        return iterative_step_result(self, tip_error, self.tolerance_mm)

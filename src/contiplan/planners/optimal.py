@@ -50,7 +50,8 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import check_integer
+from contiplan.planners.options import check_integer, missed_step_result
+from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
 DEFAULT_STARTS = 4
@@ -369,8 +370,10 @@ class Optimal(Planner):
         config = config_from_curvature(best[2], self.config_)
         config[2 * n :] = np.minimum(config[2 * n :], robot.theta_max)
         tip_error = float(np.linalg.norm(_tip(config) - target))
-        limit = "" if best[0] == 0.0 else "no start met the tip constraint (point out of reach?)"
-        return StepResult(config, tip_error, limit)
+        if best[0] == 0.0:
+            return StepResult(config, tip_error, Outcome.OK, np.zeros(n, dtype=np.int64))
+        # No start met the tip constraint (the point out of reach?).
+        return missed_step_result(self, config, tip_error)
 
 
 def _tip(config: np.ndarray) -> np.ndarray:

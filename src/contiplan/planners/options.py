@@ -17,7 +17,8 @@ from contiplan.kinematics.arcfit import (
     LIMIT_LENGTH_MIN,
     LIMIT_THETA_MAX,
 )
-from contiplan.planners.base import JointStatePlanner, StepResult, describe_limits
+from contiplan.planners.base import JointStatePlanner, Planner, StepResult
+from contiplan.planners.outcome import Outcome
 
 # A value this close to a bound counts as sitting on it (mm or rad).
 BOUND_SLACK = 1e-9
@@ -81,22 +82,21 @@ def limit_codes(
     return codes
 
 
-def miss_reason(iterations: int, codes: np.ndarray) -> str:
-    """Why a step missed its point: the iteration budget, and the limits the answer sits on."""
-    reason = f"not within tolerance after {iterations} iterations"
-    if np.any(codes):
-        reason += f"; {describe_limits(codes)}"
-    return reason
+def missed_step_result(planner: Planner, config: np.ndarray, tip_error_mm: float) -> StepResult:
+    """A step that missed its point (``config`` (3n,), tip error mm): ``LIMIT`` with the bounds
+    ``config`` sits on, or ``NOT_CONVERGED`` when it sits on none."""
+    robot = planner.robot
+    codes = limit_codes(config, robot.length_min, robot.length_max, robot.theta_max)
+    outcome = Outcome.LIMIT if codes.any() else Outcome.NOT_CONVERGED
+    return StepResult(config, float(tip_error_mm), outcome, codes)
 
 
 def iterative_step_result(
-    planner: JointStatePlanner, tip_error_mm: float, iterations: int, tolerance_mm: float
+    planner: JointStatePlanner, tip_error_mm: float, tolerance_mm: float
 ) -> StepResult:
-    """The update of an iterative tip solver: its configuration, tip error and, on a miss, why."""
-    limit = ""
-    if not tip_error_mm <= tolerance_mm:
-        codes = limit_codes(
-            planner._config, planner._length_min, planner._length_max, planner._theta_max
-        )
-        limit = miss_reason(iterations, codes)
-    return StepResult(planner._config.copy(), float(tip_error_mm), limit)
+    """The update of an iterative tip solver: its configuration, tip error and outcome; on a
+    miss the limit flags are the bounds the answer sits on (zeros on a reached point)."""
+    if tip_error_mm <= tolerance_mm:
+        return StepResult(planner._config.copy(), float(tip_error_mm), Outcome.OK,
+                          np.zeros(planner.robot.n, dtype=np.int64))  # fmt: skip
+    return missed_step_result(planner, planner._config.copy(), tip_error_mm)

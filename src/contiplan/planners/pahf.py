@@ -21,7 +21,8 @@ from numba import njit
 from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.planners.base import JointStatePlanner, StepResult, describe_limits
+from contiplan.planners.base import JointStatePlanner, StepResult
+from contiplan.planners.outcome import step_outcome
 from contiplan.planners.registry import register
 
 # Used when no IV is given and no trained model is available: the grid IV with the lowest mean
@@ -185,5 +186,6 @@ class PAHF(JointStatePlanner):
             self._joints, self._frames, self._config
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
-        limit = describe_limits(self._limits) if self._limits.any() else ""
-        return StepResult(self._config.copy(), tip_error, limit)
+        flags = self._limits.copy()
+        outcome = step_outcome(tip_error, self.tip_tolerance_mm, flags)
+        return StepResult(self._config.copy(), tip_error, outcome, flags)

@@ -52,6 +52,7 @@ from contiplan.planners._refine_track import GrowingTrack
 from contiplan.planners.base import StepResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.options import check_integer, check_nonnegative, check_positive
+from contiplan.planners.outcome import step_outcome
 from contiplan.planners.pahf import DEFAULT_IV, PAHF
 from contiplan.planners.registry import register
 
@@ -358,7 +359,6 @@ class PAHFRefine(PAHF):
         self.deviation_.append(float(deviation))
         self.iterations_.append(int(state[S_ITER]))
         self.explored_.append(bool(state[S_EXPLORED]))
-        limit = warm.limit if tip_error > self.tip_tolerance_mm else ""
         if timed_s is not None:
             # A running mean of the time outside the driver, deaf to the scheduler's outliers
             # (a single slow step would otherwise starve the next ones).
@@ -369,7 +369,11 @@ class PAHFRefine(PAHF):
                 if estimate == 0.0
                 else 0.9 * estimate + 0.1 * min(outside_s, 2 * estimate)
             )
-        return StepResult(config, tip_error, limit)
+        # The tip misses Q_k only where a limit kept PAHF's off it: report PAHF's flags then.
+        flags = warm.limit_flags if tip_error > self.tip_tolerance_mm else 0 * warm.limit_flags
+        return StepResult(
+            config, tip_error, step_outcome(tip_error, self.tip_tolerance_mm, flags), flags
+        )
 
     def _keeps_clearance(self, config: np.ndarray, warm_config: np.ndarray) -> bool:
         """Whether ``config`` is at least as clear of the scene as required (see ``scene``)."""

@@ -40,7 +40,8 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import check_integer
+from contiplan.planners.options import check_integer, missed_step_result
+from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
 DEFAULT_PARTICLES = 30
@@ -284,9 +285,9 @@ class PSO(Planner):
             )  # fmt: skip
             self.history_ = np.sqrt(np.where(history < _INFEASIBLE, history, np.inf))
             miss = float(np.linalg.norm(_tip(best_config) - target))
-        reached = miss <= self.tip_tolerance_mm
-        limit = "" if reached else "no particle reaches the point within the limits"
-        return StepResult(best_config, float(miss), limit)
+        if miss <= self.tip_tolerance_mm:
+            return StepResult(best_config, float(miss), Outcome.OK, np.zeros(n, dtype=np.int64))
+        return missed_step_result(self, best_config, miss)
 
 
 def _tip(config: np.ndarray) -> np.ndarray:

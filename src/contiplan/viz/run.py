@@ -16,11 +16,12 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError, InvalidInputError
-from contiplan.io import read_result
+from contiplan.io import read_result, result_stop
 from contiplan.kinematics.pcc import backbone_points
 from contiplan.kinematics.robot import Robot, Segment
 from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.planners.base import RESULT_FORMAT, TrackResult
+from contiplan.planners.outcome import Outcome, Stop
 from contiplan.viz.shapes import Shape, safe_distance_from_scene, shapes_from_scene
 
 # Keys a result file may use for its obstacles (the scene itself or a list of primitives).
@@ -77,7 +78,9 @@ class RunData:
         tip_error_mm: ``|P_n - Q_k|`` per step, shape (k,), mm.
         error_mm: ``Error_path`` as the file states it, mm.
         mean_deviation_mm: Mean ``d_k`` as the file states it, mm.
-        status: ``"ok"`` or why the run stopped.
+        status: ``"ok"`` or why the run stopped (prose).
+        stop: Where and why the run stopped (the file's ``stop`` object); None when it completed
+            or when the file predates ``stop`` (then only ``status`` tells).
         clearance_mm: Per-step clearance (k,), mm, when the run had a scene; else None.
         min_clearance_mm: Smallest clearance of the run, mm, when given.
         obstacles: Obstacle primitives to draw (empty without a scene).
@@ -97,6 +100,7 @@ class RunData:
     error_mm: float
     mean_deviation_mm: float
     status: str = "ok"
+    stop: Stop | None = None
     clearance_mm: np.ndarray | None = None
     min_clearance_mm: float | None = None
     obstacles: tuple[Shape, ...] = ()
@@ -141,8 +145,15 @@ class RunData:
 
     @property
     def completed(self) -> bool:
-        """Whether the run reached every path point."""
-        return self.status == "ok"
+        """Whether the run reached every path point (files without ``stop``: by ``status``)."""
+        return self.stop is None and self.status == "ok"
+
+    @property
+    def outcome(self) -> Outcome | None:
+        """:attr:`Outcome.OK`, the stop's reason, or None for an older file that stopped."""
+        if self.stop is not None:
+            return self.stop.reason
+        return Outcome.OK if self.status == "ok" else None
 
     def check_step(self, k: int) -> int:
         """``k`` as an int in 0..steps, or InvalidInputError."""
@@ -216,6 +227,7 @@ def run_from_dict(data: Mapping[str, Any], source: str = "result") -> RunData:
         error_mm=error if error is not None else _summary(deviation, np.max),
         mean_deviation_mm=mean if mean is not None else _summary(deviation, np.mean),
         status=str(data.get("status", "ok")),
+        stop=result_stop(data, source),
         clearance_mm=clearance,
         min_clearance_mm=_optional_float(data.get("min_clearance_mm")),
         obstacles=shapes_from_scene(scene),
