@@ -178,3 +178,29 @@ def test_record_paths_other_than_regular_files_are_refused(tmp_path):
         with pytest.raises(FileFormatError):
             check_record_path(bad)
     assert link.is_symlink() and regular.read_text() == "x"
+
+
+def test_actuator_positions_follow_the_actuator_map(tmp_path):
+    """A robot with actuation tables reports, every step, ActuatorMap's positions of the step's
+    configuration under its names; zero at C_init; a robot without tables reports none."""
+    from contiplan.actuators import ActuatorMap
+
+    robot_file = os.path.join(os.path.dirname(__file__), "../../examples/robots/sim3_tendons.toml")
+    session = Session(robot_file, "pahf")
+    amap = ActuatorMap.from_robot(session.robot)
+    assert session.actuator_names == amap.names
+    np.testing.assert_allclose(session.actuators(session.config), 0.0, atol=1e-12)
+    step = session.step(session.last_point + np.array([0.0, 1.0, 2.0]))
+    np.testing.assert_allclose(step.actuators, amap.positions(step.config))
+    assert Session("sim3", "pahf").step([0, 0, 172.0]).actuators.shape == (0,)
+
+
+def test_the_recording_stop_is_the_first_miss(sim3):
+    session = Session(sim3, "pahf")
+    top = session.last_point
+    steps = session.step_many([top + 2.0 * k * UP for k in range(1, 101)])
+    first = next(s for s in steps if s.outcome != Outcome.OK)
+    stop = session.result().stop
+    assert stop.step == first.step and stop.reason == Outcome.LIMIT
+    assert stop.limits == first.limits
+    assert session.result().to_dict()["stop"]["step"] == first.step

@@ -1,39 +1,26 @@
-"""The one place where serving meets the structured outcomes and the actuator layer.
+"""Where serving meets the structured outcomes and the actuator layer (one place to adapt).
 
-Outcomes (:mod:`contiplan.planners.outcome`) and actuators (:mod:`contiplan.actuators`) are
-built on other branches; until they are merged this module gives the agreed names from what
-the planners return today, so that switching over changes this file only.
+Outcomes come from :mod:`contiplan.planners.outcome`, actuator positions from
+:mod:`contiplan.actuators`; a robot without ``[segment.actuation]`` tables has no actuators.
 """
 
 from __future__ import annotations
 
-import enum
 from typing import Any
 
 import numpy as np
 
 from contiplan.kinematics.robot import Robot
+from contiplan.planners.outcome import Outcome, SegmentLimit, segment_limits
 
 
-class Outcome(enum.IntEnum):
-    """How a step ended; JSON spelling ``outcome.name.lower()``."""
-
-    OK = 0
-    LIMIT = 1  # a limit kept the tip off the point
-    NOT_CONVERGED = 2  # missed the point with no limit active
-    BLOCKED = 3  # the path point lies inside an obstacle
-
-
-def step_outcome(result: Any, planner: Any) -> tuple[Outcome, np.ndarray]:
-    """``(outcome, limit_flags)`` of a planner's ``StepResult``: per-segment ``LIMIT_*`` bit
-    masks (n,), all zero unless the outcome is LIMIT."""
-    n = planner.robot.n
-    if result.tip_error_mm <= planner.tip_tolerance_mm:
-        return Outcome.OK, np.zeros(n, dtype=np.int64)
-    flags = getattr(planner, "_limits", None)
-    if not result.limit or flags is None:
-        return Outcome.NOT_CONVERGED, np.zeros(n, dtype=np.int64)
-    return Outcome.LIMIT, np.array(flags, dtype=np.int64)
+def step_outcome(result: Any) -> tuple[Outcome, tuple[SegmentLimit, ...]]:
+    """``(outcome, limits)`` of a planner's ``StepResult``: the limits that kept the tip off
+    the point, empty unless the outcome is LIMIT."""
+    outcome = Outcome(result.outcome)
+    if outcome != Outcome.LIMIT:
+        return outcome, ()
+    return outcome, tuple(segment_limits(result.limit_flags))
 
 
 class NoActuators:
@@ -48,5 +35,11 @@ class NoActuators:
 
 
 def actuator_map(robot: Robot) -> Any:
-    """The robot's actuator map (``names``, ``positions(configs)``), or :class:`NoActuators`."""
-    return NoActuators()
+    """The robot's :class:`~contiplan.actuators.ActuatorMap` (``names``,
+    ``positions(configs)``) when every segment has an actuation table, else
+    :class:`NoActuators`."""
+    if any(segment.actuation is None for segment in robot.segments):
+        return NoActuators()
+    from contiplan.actuators import ActuatorMap
+
+    return ActuatorMap.from_robot(robot)

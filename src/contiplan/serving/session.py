@@ -22,7 +22,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from contiplan.errors import ConfigurationError, FileFormatError, InvalidInputError
-from contiplan.kinematics.arcfit import limit_names
 from contiplan.kinematics.pcc import backbone_kernel, forward_kinematics, forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot, check_config, load_robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
@@ -30,7 +29,8 @@ from contiplan.paths.path import DEFAULT_STEP_MM, check_step, resample_polyline
 from contiplan.planners.base import Planner, TrackResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.registry import make_planner, planner_class
-from contiplan.serving._adapters import Outcome, actuator_map, step_outcome
+from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
+from contiplan.serving._adapters import actuator_map, step_outcome
 
 DEFAULT_PLANNER = "pahf-refine"
 # Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
@@ -51,8 +51,8 @@ class SessionStep(NamedTuple):
         clearance_mm: Smallest body clearance to the scene, mm (None without a scene).
         outcome: OK, LIMIT, NOT_CONVERGED, or BLOCKED (the point lies in an obstacle: the step
             was not taken, ``step`` did not advance and the configuration is unchanged).
-        limits: ``(segment, limit)`` pairs (1-based segment, ``length_min``, ``length_max``
-            or ``theta_max``) that kept the tip off the point; empty unless the outcome is LIMIT.
+        limits: The limits that kept the tip off the point, ``(segment, limit)`` with a 1-based
+            segment and ``length_min``, ``length_max`` or ``theta_max``; empty unless LIMIT.
     """
 
     step: int
@@ -63,7 +63,7 @@ class SessionStep(NamedTuple):
     deviation_mm: float
     clearance_mm: float | None
     outcome: Outcome
-    limits: tuple[tuple[int, str], ...]
+    limits: tuple[SegmentLimit, ...]
 
 
 def _tip(config: np.ndarray) -> np.ndarray:
@@ -194,7 +194,7 @@ class Session:
         self._tip_errors: list[float] = []
         self._deviations: list[float] = []
         self._times: list[float] = []
-        self._outcomes: list[tuple[Outcome, str]] = []
+        self._outcomes: list[tuple[Outcome, tuple[SegmentLimit, ...]]] = []
 
     @property
     def steps(self) -> int:
@@ -241,7 +241,7 @@ class Session:
         result = self.planner.step(point)
         elapsed = clock() - began
         config = np.array(result.config, dtype=float)
-        outcome, flags = step_outcome(result, self.planner)
+        outcome, limits = step_outcome(result)
         self._track.append(point)
         forward_kinematics_kernel(config, self._joints, self._frames)
         tip_error = float(np.linalg.norm(self._joints[-1] - point))
@@ -251,11 +251,6 @@ class Session:
         self._tip_errors.append(tip_error)
         self._deviations.append(deviation)
         self._times.append(elapsed)
-        limits = tuple(
-            (segment, name)
-            for segment, bits in enumerate(flags.tolist(), start=1)
-            for name in limit_names(bits)
-        )
         self._outcomes.append((outcome, limits))
         self._last_point = point
         return self._step_record(point, (config, tip_error, deviation), outcome, limits)
@@ -265,7 +260,7 @@ class Session:
         point: np.ndarray,
         measured: tuple[np.ndarray, float, float] | None,
         outcome: Outcome,
-        limits: tuple[tuple[int, str], ...],
+        limits: tuple[SegmentLimit, ...],
     ) -> SessionStep:
         if measured is None:  # not taken: the current state, measured against the point
             config = self._configs[-1].copy()
@@ -326,7 +321,7 @@ class Session:
         """The steps since the reset as a run (as ``track`` returns it)."""
         configs = np.array(self._configs)
         points = np.array(self._points).reshape(-1, 3)
-        status = "ok"
+        status, stop = "ok", None
         missed = [(k, o) for k, o in enumerate(self._outcomes, start=1) if o[0] != Outcome.OK]
         if missed:
             k, (outcome, limits) = missed[0]
@@ -337,6 +332,7 @@ class Session:
                 f"{len(missed)} of {len(points)} steps missed their point; the first, step {k}: "
                 f"tip {self._tip_errors[k - 1]:.3g} mm from the path point ({reason})"
             )
+            stop = Stop(k, outcome, limits)
         extra: dict[str, Any] = {}
         if self.scene is not None:
             from contiplan.obstacles.report import clearance_report
@@ -353,6 +349,7 @@ class Session:
             deviation_mm=np.array(self._deviations),
             step_time_s=np.array(self._times),
             status=status,
+            stop=stop,
             extra=extra,
         )
 
