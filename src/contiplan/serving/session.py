@@ -28,8 +28,8 @@ from contiplan.metrics import SAMPLES_PER_SEGMENT
 from contiplan.paths.path import DEFAULT_STEP_MM, check_step, resample_polyline
 from contiplan.planners.base import Planner, TrackResult
 from contiplan.planners.objective import initial_backbone
-from contiplan.planners.registry import make_planner, planner_class
 from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
+from contiplan.planners.registry import make_planner, planner_class
 from contiplan.serving._adapters import actuator_map, step_outcome
 
 DEFAULT_PLANNER = "pahf-refine"
