@@ -72,6 +72,86 @@ def check_port_free(host: str, port: int) -> None:
             ) from None
 
 
+def open_server(host: str, port: int, label: str = "contiplan viewer") -> Any:
+    """A viser server on loopback ``host:port`` (port 0: a free one), without viser's banner.
+
+    Raises:
+        InvalidInputError: The port is in use or not allowed.
+    """
+    check_port_free(host, port)
+    viser = require_viser()
+    # viser prints a banner and a goodbye of its own; the command prints the one line.
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    if port and server.get_port() != port:
+        # viser moves to the next port when one is taken (a race with the check above).
+        close_server(server)
+        raise InvalidInputError(f"port {port} on {host} is in use; choose another with --port")
+    return server
+
+
+def close_server(server: Any) -> None:
+    """Stop a server from :func:`open_server`, quietly."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+def draw_body(server: Any, prefix: str, robot: Any, body: np.ndarray, offset: np.ndarray) -> None:
+    """Draw (or redraw) a body as coloured tubes, one a segment, and its tip as a dot.
+
+    Args:
+        server: The viser server.
+        prefix: Scene node prefix (``/run0``): nodes ``{prefix}/segment{j}`` and ``{prefix}/tip``.
+        robot: The robot (segment radii).
+        body: Backbone samples (n, m, 3), mm.
+        offset: Added to every point (3,), mm.
+    """
+    scale = SCENE_UNITS_PER_MM
+    for j, segment in enumerate(body):
+        radius = max(robot.segments[j].radius, 0.5)
+        vertices, faces = tube_mesh(segment, radius, sides=16)
+        server.scene.add_mesh_simple(
+            f"{prefix}/segment{j}", (vertices + offset) * scale, faces,
+            color=_rgb(SEGMENT_COLORS[j % len(SEGMENT_COLORS)]), flat_shading=False,
+        )  # fmt: skip
+    server.scene.add_icosphere(
+        f"{prefix}/tip", radius=0.6 * max(robot.segments[-1].radius, 0.5) * scale,
+        color=(0, 0, 0), position=tuple((body[-1, -1] + offset) * scale),
+    )  # fmt: skip
+
+
+def stage(server: Any, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Theme, a grid and the initial camera for what lies in the box ``lower..upper`` (3,), mm."""
+    scale = SCENE_UNITS_PER_MM
+    server.scene.set_up_direction("+z")
+    # No share button: sharing opens a tunnel through an outside relay; everything stays local.
+    server.gui.configure_theme(
+        control_width="large", dark_mode=False, show_logo=False, show_share_button=False
+    )
+    center = (lower + upper) / 2 * scale
+    size = float(np.max(upper - lower)) * scale
+    extent = (upper - lower) * scale
+    # A 10 mm grid under the runs, 5 cm sections, a little wider than what stands on it.
+    server.scene.add_grid(
+        "/grid", width=extent[0] + 1.0, height=max(extent[1], 2.0) + 1.0, cell_size=0.1,
+        section_size=0.5, position=(center[0], center[1], 0.0),
+    )  # fmt: skip
+    server.initial_camera.look_at = tuple(center)
+    eye = center + np.array([0.0, -1.0 * size, 0.25 * size])
+    server.initial_camera.position = tuple(eye)
+    server.initial_camera.up = (0.0, 0.0, 1.0)
+
+
+def draw_obstacles(server: Any, prefix: str, shapes: Sequence[Any], offset: np.ndarray) -> None:
+    """Draw obstacle primitives, translucent grey, as nodes ``{prefix}/obstacle{o}``."""
+    for o, shape in enumerate(shapes):
+        vertices, faces = shape_mesh(shape)
+        server.scene.add_mesh_simple(
+            f"{prefix}/obstacle{o}", (vertices + offset) * SCENE_UNITS_PER_MM, faces,
+            color=_OBSTACLE_COLOR, opacity=0.45, side="double",
+        )  # fmt: skip
+
+
 def run_offsets(runs: Sequence[RunData], gap_mm: float = 40.0) -> np.ndarray:
     """Offsets (r, 3), mm, that place the runs side by side along x without overlapping."""
     offsets = np.zeros((len(runs), 3))
@@ -168,18 +248,7 @@ class Viewer:
         if self._server is not None:
             raise InvalidInputError("the viewer is already running")
         host = check_loopback(host)
-        check_port_free(host, port)
-        viser = require_viser()
-        # viser prints a banner and a goodbye of its own; the command prints the one line.
-        with contextlib.redirect_stdout(io.StringIO()):
-            server = viser.ViserServer(
-                host=host, port=port, label="contiplan viewer", verbose=False
-            )
-        if port and server.get_port() != port:
-            # viser moves to the next port when one is taken (a race with the check above).
-            with contextlib.redirect_stdout(io.StringIO()):
-                server.stop()
-            raise InvalidInputError(f"port {port} on {host} is in use; choose another with --port")
+        server = open_server(host, port)
         self._server = server
         self.host, self.port = host, server.get_port()
         self._stopping.clear()
@@ -205,8 +274,7 @@ class Viewer:
             self._player.join(timeout=5)
             self._player = None
         if self._server is not None:
-            with contextlib.redirect_stdout(io.StringIO()):
-                self._server.stop()
+            close_server(self._server)
             self._server = None
 
     def __enter__(self) -> Viewer:
@@ -264,26 +332,8 @@ class Viewer:
     def _build(self) -> None:
         server = self._server
         scale = SCENE_UNITS_PER_MM
-        server.scene.set_up_direction("+z")
-        # No share button: sharing opens a tunnel through an outside relay; everything stays local.
-        server.gui.configure_theme(
-            control_width="large", dark_mode=False, show_logo=False, show_share_button=False
-        )
         lower, upper = scene_bounds(self.runs)
-        lower = lower + self._offsets.min(axis=0)
-        upper = upper + self._offsets.max(axis=0)
-        center = (lower + upper) / 2 * scale
-        size = float(np.max(upper - lower)) * scale
-        extent = (upper - lower) * scale
-        # A 10 mm grid under the runs, 5 cm sections, a little wider than what stands on it.
-        server.scene.add_grid(
-            "/grid", width=extent[0] + 1.0, height=max(extent[1], 2.0) + 1.0, cell_size=0.1,
-            section_size=0.5, position=(center[0], center[1], 0.0),
-        )  # fmt: skip
-        server.initial_camera.look_at = tuple(center)
-        eye = center + np.array([0.0, -1.0 * size, 0.25 * size])
-        server.initial_camera.position = tuple(eye)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
+        stage(server, lower + self._offsets.min(axis=0), upper + self._offsets.max(axis=0))
         for index, run in enumerate(self.runs):
             offset = self._offsets[index]
             prefix = f"/run{index}"
@@ -293,12 +343,7 @@ class Viewer:
                 f"{prefix}/path", (pairs + offset) * scale, colors=_PATH_COLOR, thickness=2.0,
                 thickness_units="screen",
             )  # fmt: skip
-            for o, shape in enumerate(run.obstacles):
-                vertices, faces = shape_mesh(shape)
-                server.scene.add_mesh_simple(
-                    f"{prefix}/obstacle{o}", (vertices + offset) * scale, faces,
-                    color=_OBSTACLE_COLOR, opacity=0.45, side="double",
-                )  # fmt: skip
+            draw_obstacles(server, prefix, run.obstacles, offset)
             # Labels above each run, every other one higher, so neighbours' names never overlap.
             run_lower, run_upper = scene_bounds([run])
             middle = (run_lower[:2] + run_upper[:2]) / 2 + offset[:2]
@@ -353,19 +398,7 @@ class Viewer:
                 k = min(step, run.steps)
                 offset = self._offsets[index]
                 prefix = f"/run{index}"
-                body = run.body(k, _TUBE_SAMPLES)
-                for j, segment in enumerate(body):
-                    radius = max(run.robot.segments[j].radius, 0.5)
-                    vertices, faces = tube_mesh(segment, radius, sides=16)
-                    server.scene.add_mesh_simple(
-                        f"{prefix}/segment{j}", (vertices + offset) * scale, faces,
-                        color=_rgb(SEGMENT_COLORS[j % len(SEGMENT_COLORS)]), flat_shading=False,
-                    )  # fmt: skip
-                tip = body[-1, -1]
-                server.scene.add_icosphere(
-                    f"{prefix}/tip", radius=0.6 * max(run.robot.segments[-1].radius, 0.5) * scale,
-                    color=(0, 0, 0), position=tuple((tip + offset) * scale),
-                )  # fmt: skip
+                draw_body(server, prefix, run.robot, run.body(k, _TUBE_SAMPLES), offset)
                 name = f"{prefix}/region"
                 if show_region and k > 0:
                     quads = deviation_ribbon(run.body(k), run.track(k))
