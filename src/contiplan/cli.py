@@ -187,10 +187,42 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view_live(args: argparse.Namespace) -> int:
+    from contiplan.serving.session import Session
+    from contiplan.viz.live import LiveViewer
+
+    scene = None
+    if args.obstacles is not None:
+        from contiplan.obstacles.loading import load_scene
+
+        scene = load_scene(args.obstacles)
+    params = dict(_parse_param(text) for text in args.param)
+    session = Session(args.robot, args.planner, scene, params, step_mm=args.step)
+    viewer = LiveViewer(session, rate_hz=args.rate, record_path=args.out).start(port=args.port)
+    print(
+        f"live {session.planner.name} on {session.robot.name} at {viewer.url}; Record writes "
+        f"{args.out} (Ctrl-C to stop)",
+        flush=True,
+    )
+    viewer.wait()
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from contiplan.viz.run import load_run
     from contiplan.viz.viewer import serve
 
+    live_only = [f"--{n}" for n in ("robot", "obstacles") if getattr(args, n) is not None]
+    if args.live:
+        if args.results:
+            raise InvalidInputError("view --live takes no result files")
+        if args.robot is None:
+            raise InvalidInputError("view --live needs --robot")
+        return _cmd_view_live(args)
+    if not args.results:
+        raise InvalidInputError("view needs result file(s), or --live --robot R")
+    if live_only or args.param:
+        raise InvalidInputError(f"{', '.join(live_only or ['--param'])} applies to view --live")
     runs = [load_run(path) for path in args.results]
     viewer = serve(runs, port=args.port)
     print(f"viewer of {len(runs)} run(s) at {viewer.url} (Ctrl-C to stop)", flush=True)
@@ -300,8 +332,19 @@ def build_parser() -> argparse.ArgumentParser:
     animate.set_defaults(func=_cmd_animate)
 
     view = commands.add_parser("view", help="interactive 3D viewer in the browser (localhost)")
-    view.add_argument("results", nargs="+", help="result JSON file(s), shown side by side")
+    view.add_argument("results", nargs="*", help="result JSON file(s), shown side by side")
     view.add_argument("--port", type=int, default=8080, help="port on 127.0.0.1 (default 8080)")
+    view.add_argument("--live", action="store_true", help="steer a robot: drag the target")
+    view.add_argument("--robot", help="--live: sim3, proto2 or a robot TOML file")
+    view.add_argument("--planner", default="pahf-refine", help="--live: planner (pahf-refine)")
+    view.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help="--live: planner option (repeatable)",
+    )  # fmt: skip
+    view.add_argument("--obstacles", help="--live: scene TOML file")
+    view.add_argument("--step", type=float, default=2.0, help="--live: path step in mm (2)")
+    view.add_argument("--rate", type=float, default=20.0, help="--live: path points a second")
+    view.add_argument("--out", default="live-run.json", help="--live: file Record writes")
     view.set_defaults(func=_cmd_view)
 
     serve = commands.add_parser(

@@ -207,6 +207,16 @@ class Session:
         return self._configs[-1].copy()
 
     @property
+    def start_point(self) -> np.ndarray:
+        """The start configuration's tip, where the track of path points begins, (3,) mm."""
+        return _tip(self._start)
+
+    @property
+    def path_points(self) -> np.ndarray:
+        """The path points ``Q_1..Q_k`` taken since the reset, shape (k, 3), mm."""
+        return np.array(self._points).reshape(-1, 3)
+
+    @property
     def last_point(self) -> np.ndarray:
         """The last path point (the start configuration's tip before any step), (3,) mm."""
         return self._last_point.copy()
@@ -320,7 +330,7 @@ class Session:
     def result(self) -> TrackResult:
         """The steps since the reset as a run (as ``track`` returns it)."""
         configs = np.array(self._configs)
-        points = np.array(self._points).reshape(-1, 3)
+        points = self.path_points
         status, stop = "ok", None
         missed = [(k, o) for k, o in enumerate(self._outcomes, start=1) if o[0] != Outcome.OK]
         if missed:
