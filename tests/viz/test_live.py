@@ -31,10 +31,10 @@ def test_the_head_moves_to_the_target_a_step_at_a_time():
     session = Session("sim3", "pahf", step_mm=2.0)
     viewer = LiveViewer(session)
     start = session.last_point
-    viewer.set_target(start + [6.0, 0.0, 8.0])  # 10 mm away: five steps
+    viewer.set_target(start + np.array([6.0, 0.0, 8.0]))  # 10 mm away: five steps
     steps = [viewer.advance() for _ in range(7)]
     assert [s is not None for s in steps] == [True] * 5 + [False] * 2
-    np.testing.assert_allclose(session.last_point, start + [6.0, 0.0, 8.0])
+    np.testing.assert_allclose(session.last_point, start + np.array([6.0, 0.0, 8.0]))
     gaps = np.linalg.norm(np.diff(np.vstack([start, session.path_points]), axis=0), axis=1)
     np.testing.assert_allclose(gaps, 2.0)
     with pytest.raises(InvalidInputError):
@@ -44,13 +44,13 @@ def test_the_head_moves_to_the_target_a_step_at_a_time():
 def test_a_miss_holds_the_head_until_the_target_moves():
     session = Session("sim3", "pahf")
     viewer = LiveViewer(session)
-    viewer.set_target(session.last_point + [0.0, 0.0, 400.0])  # far out of reach
+    viewer.set_target(session.last_point + np.array([0.0, 0.0, 400.0]))  # far out of reach
     while (step := viewer.advance()) is not None and step.outcome == Outcome.OK:
         pass
     assert step is not None and step.outcome == Outcome.LIMIT
     held = session.steps
     assert viewer.advance() is None and session.steps == held
-    viewer.set_target(session.last_point - [0.0, 0.0, 1.0])
+    viewer.set_target(session.last_point - np.array([0.0, 0.0, 1.0]))
     assert viewer.advance() is not None and session.steps == held + 1
 
 
