@@ -291,7 +291,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     server = Server(
         args.robot, args.planner, scene, dict(_parse_param(text) for text in args.param),
         bind=args.bind, step_mm=args.step, idle_timeout_s=args.idle_timeout,
-        allow_remote=args.allow_remote, curve=curve,
+        allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
+        target_period_s=args.target_period,
     )  # fmt: skip
 
     def announce(endpoint: str) -> None:
@@ -427,6 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     serve.add_argument("--curve-secret", help="the server's .key_secret file (zmq.auth)")
     serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
+    serve.add_argument("--cycle", type=float, default=0.001, help="set-point cycle in s (0.001)")
+    serve.add_argument("--target-period", type=float, help="s between a client's steps")
     serve.set_defaults(func=_cmd_serve)
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper")

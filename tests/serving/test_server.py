@@ -59,7 +59,7 @@ def test_a_socket_session_gives_the_offline_track(planner):
     configurations of an offline ``track`` of the same points (JSON floats round-trip)."""
     server, thread = _start(planner=planner)
     try:
-        robot = server._session_args[0]
+        robot = server._session_options["robot"]
         path = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0)
         offline = make_planner(planner, robot).track(path)
         with Client(server.endpoint) as client:
@@ -277,6 +277,33 @@ def test_curve_lets_in_only_known_clients(tmp_path):
             Client(endpoint, timeout_s=1, curve=(stranger_secret, server_public)).state()
         with pytest.raises(ServingError, match="no reply"):
             Client(endpoint, timeout_s=1).state()
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_setpoints_over_the_socket():
+    """A robot with actuator limits answers setpoints with one row a cycle per actuator; the
+    step reply names its actuators; a robot without actuation answers an error."""
+    tendons = os.path.join(os.path.dirname(__file__), "../../examples/robots/sim3_tendons.toml")
+    server = Server(tendons, "pahf", bind=LOCAL)
+    thread = serve_in_thread(server)
+    try:
+        with Client(server.endpoint) as client:
+            step = client.step([0.0, 1.0, 172.0])
+            assert len(step["actuators"]) == 12 and step["outside_limits"] == []
+            rows = client.setpoints(5)
+            assert rows["names"] == list(step["actuators"])
+            assert np.array(rows["positions"]).shape == (5, 12) and len(rows["reached"]) == 5
+            with pytest.raises(ServingError, match="cycles"):
+                client.setpoints(0)
+    finally:
+        server.stop()
+        thread.join(10)
+    server, thread = _start()
+    try:
+        with Client(server.endpoint) as client, pytest.raises(ServingError, match="set-points"):
+            client.setpoints(1)
     finally:
         server.stop()
         thread.join(10)

@@ -204,3 +204,44 @@ def test_the_recording_stop_is_the_first_miss(sim3):
     assert stop.step == first.step and stop.reason == Outcome.LIMIT
     assert stop.limits == first.limits
     assert session.result().to_dict()["stop"]["step"] == first.step
+
+
+TENDONS = os.path.join(os.path.dirname(__file__), "../../examples/robots/sim3_tendons.toml")
+
+
+def test_setpoints_reach_the_steps_positions_within_the_limits():
+    """Set-points (1 ms cycle) move from C_init to the step's actuator positions, with finite-
+    difference velocities and accelerations within the robot's limits, and arrive."""
+    session = Session(TENDONS, "pahf")
+    step = session.step(session.last_point + np.array([0.0, 1.0, 2.0]))
+    points = session.setpoints(3000)
+    positions = np.array([np.zeros(len(step.actuators))] + [p.positions for p in points])
+    limits = session._actuators.limits
+    velocity = np.diff(positions, axis=0) / 0.001
+    acceleration = np.diff(velocity, axis=0) / 0.001
+    assert np.all(np.abs(velocity) <= limits.max_velocity * (1 + 1e-6))
+    assert np.all(np.abs(acceleration) <= limits.max_acceleration * (1 + 1e-3) + 1e-6)
+    assert points[-1].reached
+    np.testing.assert_allclose(points[-1].positions, step.actuators, atol=1e-9)
+    with pytest.raises(InvalidInputError, match="max_velocity"):
+        Session("sim3", "pahf").setpoints()
+    with pytest.raises(InvalidInputError, match="cycles"):
+        session.setpoints(0)
+
+
+def test_positions_beyond_an_actuator_limit_are_named_and_not_set_points(tmp_path):
+    """With segment 1's max_position at 1 mm, the step that lengthens it past that names its
+    actuators beyond the limit, and the set-points stay at the last step within the limits."""
+    with open(TENDONS) as source:
+        text = source.read().replace("max_position = 160.0", "max_position = 1.0", 1)
+    robot = tmp_path / "tight.toml"
+    robot.write_text(text)
+    session = Session(robot, "pahf")
+    steps = session.step_many([session.last_point + 2.0 * k * UP for k in range(1, 11)])
+    first = next(i for i, s in enumerate(steps) if s.outside_limits)
+    assert first > 0 and "seg1_extension" in steps[first].outside_limits
+    assert all(steps[first].actuators[session.actuator_names.index(n)] > 1.0
+               for n in steps[first].outside_limits)  # fmt: skip
+    assert all(s.outside_limits for s in steps[first:])  # segment 1 only grows on this path
+    np.testing.assert_allclose(session.setpoints(5000)[-1].positions, steps[first - 1].actuators,
+                               atol=1e-9)  # fmt: skip

@@ -1,7 +1,8 @@
 """Where serving meets the structured outcomes and the actuator layer (one place to adapt).
 
 Outcomes come from :mod:`contiplan.planners.outcome`, actuator positions from
-:mod:`contiplan.actuators`; a robot without ``[segment.actuation]`` tables has no actuators.
+:mod:`contiplan.actuators`, online set-points from :mod:`contiplan.timing.online`; a robot
+without ``[segment.actuation]`` tables has no actuators.
 """
 
 from __future__ import annotations
@@ -43,3 +44,16 @@ def actuator_map(robot: Robot) -> Any:
     from contiplan.actuators import ActuatorMap
 
     return ActuatorMap.from_robot(robot)
+
+
+def setpoint_generator(actuators: Any, cycle_s: float, target_period_s: float | None) -> Any:
+    """An :class:`~contiplan.timing.online.OnlineSetpoints` for actuators whose velocity and
+    acceleration limits are all finite, else None."""
+    limits = getattr(actuators, "limits", None)
+    if limits is None or not (
+        np.isfinite(limits.max_velocity).all() and np.isfinite(limits.max_acceleration).all()
+    ):
+        return None
+    from contiplan.timing.online import OnlineSetpoints
+
+    return OnlineSetpoints(limits, cycle_s=cycle_s, target_period_s=target_period_s)

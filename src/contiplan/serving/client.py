@@ -92,6 +92,11 @@ class Client:
         """The session's step count, configuration, actuators and error so far."""
         return self.request({"op": "state"})
 
+    def setpoints(self, cycles: int = 1) -> dict[str, Any]:
+        """The next ``cycles`` controller cycles' actuator set-points (``names``, then
+        ``positions``, ``velocities``, ``accelerations``: one row a cycle; ``reached``)."""
+        return self.request({"op": "setpoints", "cycles": cycles})
+
     def record(self, out: str | os.PathLike) -> dict[str, Any]:
         """Have the server write the session as a result file at ``out`` (its file system)."""
         return self.request({"op": "record", "out": os.fspath(out)})

@@ -25,6 +25,7 @@ OPERATIONS: dict[str, frozenset[str]] = {
     "step": frozenset({"target"}),
     "step_many": frozenset({"targets", "resample"}),
     "state": frozenset(),
+    "setpoints": frozenset({"cycles"}),
     "record": frozenset({"out"}),
     "close": frozenset(),
 }
@@ -85,6 +86,7 @@ def step_reply(step: SessionStep, actuator_names: tuple[str, ...]) -> dict[str, 
         "actuators": dict(zip(actuator_names, step.actuators.tolist(), strict=True)),
         "outcome": step.outcome.name.lower(),
         "limits": [{"segment": segment, "limit": limit} for segment, limit in step.limits],
+        "outside_limits": list(step.outside_limits),
     }
 
 
@@ -139,6 +141,15 @@ def apply(session: Session, request: dict[str, Any]) -> dict[str, Any]:
         return state_reply(session)
     if op == "state":
         return state_reply(session)
+    if op == "setpoints":
+        points = session.setpoints(request.get("cycles", 1))
+        return {
+            "names": list(session.actuator_names),
+            "positions": [p.positions.tolist() for p in points],
+            "velocities": [p.velocities.tolist() for p in points],
+            "accelerations": [p.accelerations.tolist() for p in points],
+            "reached": [bool(p.reached) for p in points],
+        }
     raise ProtocolError(f"{op} is handled by the server")  # pragma: no cover
 
 

@@ -152,6 +152,8 @@ class Server:
         max_clients: Most sessions at once; a further client gets an error.
         allow_remote: Allow a non-loopback ``bind`` (needs ``curve``).
         curve: CURVE keys: every connection is then encrypted and authenticated.
+        cycle_s: Controller cycle of the sessions' online set-points, s.
+        target_period_s: Time between a client's steps for the set-points, s, or None.
 
     Attributes:
         endpoint: The bound endpoint, once serving.
@@ -170,6 +172,8 @@ class Server:
         max_clients: int = DEFAULT_MAX_CLIENTS,
         allow_remote: bool = False,
         curve: CurveKeys | None = None,
+        cycle_s: float = 0.001,
+        target_period_s: float | None = None,
     ) -> None:
         self.bind = check_bind(bind, allow_remote, curve)
         if not (isinstance(idle_timeout_s, int | float) and 0 < idle_timeout_s < float("inf")):
@@ -181,8 +185,12 @@ class Server:
         self.curve_keys = None if curve is None else curve.load()
         self.curve = curve
         # One session now: checks robot, planner, options and scene, and compiles the kernels.
-        probe = Session(robot, planner, scene, params, step_mm)
-        self._session_args = (probe.robot, planner, probe.scene, params, step_mm)
+        probe = Session(robot, planner, scene, params, step_mm, cycle_s=cycle_s,
+                        target_period_s=target_period_s)  # fmt: skip
+        self._session_options = {
+            "robot": probe.robot, "planner": planner, "scene": probe.scene, "params": params,
+            "step_mm": step_mm, "cycle_s": cycle_s, "target_period_s": target_period_s,
+        }  # fmt: skip
         self.idle_timeout_s = float(idle_timeout_s)
         self.max_clients = max_clients
         self.clients: dict[bytes, _Client] = {}
@@ -202,7 +210,7 @@ class Server:
                 raise InvalidInputError(
                     f"the server serves at most {self.max_clients} clients at once"
                 )
-            client = self.clients[identity] = _Client(Session(*self._session_args))
+            client = self.clients[identity] = _Client(Session(**self._session_options))
         return client
 
     def handle(self, identity: bytes, payload: bytes) -> dict[str, Any]:

@@ -30,7 +30,7 @@ from contiplan.planners.base import Planner, TrackResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
 from contiplan.planners.registry import make_planner, planner_class
-from contiplan.serving._adapters import actuator_map, step_outcome
+from contiplan.serving._adapters import actuator_map, setpoint_generator, step_outcome
 
 DEFAULT_PLANNER = "pahf-refine"
 # Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
@@ -53,6 +53,8 @@ class SessionStep(NamedTuple):
             was not taken, ``step`` did not advance and the configuration is unchanged).
         limits: The limits that kept the tip off the point, ``(segment, limit)`` with a 1-based
             segment and ``length_min``, ``length_max`` or ``theta_max``; empty unless LIMIT.
+        outside_limits: Names of the actuators ``actuators`` puts beyond their position limits
+            (the set-point generator then keeps its previous target).
     """
 
     step: int
@@ -64,6 +66,7 @@ class SessionStep(NamedTuple):
     clearance_mm: float | None
     outcome: Outcome
     limits: tuple[SegmentLimit, ...]
+    outside_limits: tuple[str, ...] = ()
 
 
 def _tip(config: np.ndarray) -> np.ndarray:
@@ -115,6 +118,10 @@ class Session:
         step_mm: Arc-length step (mm) at which :meth:`follow` resamples a stream and
             :meth:`toward` advances; default 2.
         max_steps: Most steps kept between resets (bounds memory); default 200,000.
+        cycle_s: Controller cycle of the online set-points, s (robots whose actuators all have
+            velocity and acceleration limits); default 0.001.
+        target_period_s: Time between steps for the set-points (their target velocity is the
+            change over it), s, or None to approach each step's positions to rest.
 
     Attributes:
         robot: The robot.
@@ -133,6 +140,8 @@ class Session:
         params: dict[str, Any] | None = None,
         step_mm: float = DEFAULT_STEP_MM,
         max_steps: int = DEFAULT_MAX_STEPS,
+        cycle_s: float = 0.001,
+        target_period_s: float | None = None,
     ) -> None:
         self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
         if scene is not None:
@@ -160,6 +169,7 @@ class Session:
         self.max_steps = max_steps
         self._actuators = actuator_map(self.robot)
         self.actuator_names: tuple[str, ...] = tuple(self._actuators.names)
+        self._setpoints = setpoint_generator(self._actuators, cycle_s, target_period_s)
         self._joints = np.empty((self.robot.n + 1, 3))
         self._frames = np.empty((self.robot.n + 1, 3, 3))
         self._warm_up()
@@ -187,6 +197,8 @@ class Session:
             check_start_clearance(self.robot, start, self.scene)
         self.planner.reset(start)
         self._start = self.planner.config_.copy()
+        if self._setpoints is not None:
+            self._setpoints.reset(self.actuators(self._start))
         self._track = _Track(self._start, SAMPLES_PER_SEGMENT)
         self._last_point = _tip(self._start)
         self._points: list[np.ndarray] = []
@@ -278,6 +290,14 @@ class Session:
             deviation = self._deviations[-1] if self._deviations else 0.0
         else:
             config, tip_error, deviation = measured
+        positions = self.actuators(config)
+        outside: tuple[str, ...] = ()
+        if positions.size:
+            bounds = self._actuators.limits
+            beyond = (positions < bounds.min_position) | (positions > bounds.max_position)
+            outside = tuple(name for name, o in zip(self.actuator_names, beyond, strict=True) if o)
+            if self._setpoints is not None and measured is not None and not outside:
+                self._setpoints.set_target(positions)
         clearance = None
         if self.scene is not None:
             from contiplan.obstacles.clearance import body_clearance
@@ -285,8 +305,8 @@ class Session:
             clearance = body_clearance(self.robot, config, self.scene)
         return SessionStep(
             step=len(self._points), target=point, config=config,
-            actuators=self.actuators(config), tip_error_mm=tip_error, deviation_mm=deviation,
-            clearance_mm=clearance, outcome=outcome, limits=limits,
+            actuators=positions, tip_error_mm=tip_error, deviation_mm=deviation,
+            clearance_mm=clearance, outcome=outcome, limits=limits, outside_limits=outside,
         )  # fmt: skip
 
     def _blocked(self, point: np.ndarray) -> bool:
@@ -324,6 +344,24 @@ class Session:
             return None
         return self.step(goal if distance <= self.step_mm else
                          self._last_point + offset * (self.step_mm / distance))  # fmt: skip
+
+    def setpoints(self, cycles: int = 1) -> list[Any]:
+        """The next ``cycles`` controller cycles' actuator set-points, jerk-limited (ruckig),
+        toward the last step's positions (:class:`contiplan.timing.online.Setpoint`: positions,
+        velocities, accelerations, each (a,), mm, mm/s, mm/s^2, and whether it is there).
+
+        Raises:
+            InvalidInputError: The robot's actuators lack velocity or acceleration limits, or
+                ``cycles`` is not in 1..10,000.
+        """
+        if self._setpoints is None:
+            raise InvalidInputError(
+                "set-points need actuators with max_velocity and max_acceleration "
+                "([segment.actuation] and [segment.limits] tables in the robot)"
+            )
+        if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 10_000:
+            raise InvalidInputError(f"cycles is an integer in 1..10000, got {cycles!r:.40}")
+        return [self._setpoints.update() for _ in range(cycles)]
 
     # -- results ----------------------------------------------------------------------------
 
