@@ -90,6 +90,11 @@ def test_bad_requests_get_one_line_errors_and_the_session_survives(server):
         b'{"op": "fly"}', b'{"op": "step"}', b'{"op": "step", "taget": [0, 0, 171]}',
         b'{"op": "step", "target": [NaN, 0, 171]}', b'{"op": "step", "target": [0, Infinity, 171]}',
         b'{"op": "step", "target": [0, 0, 1e999]}', b'{"op": "step", "target": [0, 0]}',
+        b'{"op": "step", "target": [0, 0, 1' + b"0" * 400 + b"]}",
+        b'{"op": "reset", "config": [1' + b"0" * 400 + b', 60, 60, 0, 0, 0, 0, 0, 0]}',
+        b'{"op": "reset", "config": ["a", 60, 60, 0, 0, 0, 0, 0, 0]}',
+        b'{"op": "reset", "config": [[50], 60, 60, 0, 0, 0, 0, 0, 0]}',
+        b'{"op": "reset", "config": {"L": 1}}', b'{"op": "reset", "config": 5}',
         b'{"op": "step", "target": [0, 0, 171, 1]}', b'{"op": "step", "target": [true, 0, 171]}',
         b'{"op": "step", "target": "0,0,171"}', b'{"op": "step_many", "targets": []}',
         b'{"op": "step_many", "targets": [[0, 0, 171], [0, 0]]}',
@@ -103,6 +108,7 @@ def test_bad_requests_get_one_line_errors_and_the_session_survives(server):
         reply = _ask(socket, payload)
         assert reply["ok"] is False and isinstance(reply["error"], str), payload
         assert "\n" not in reply["error"] and reply["error"], payload
+        assert not reply["error"].startswith("internal error"), (payload, reply)
     assert _ask(socket, b'{"op": "state"}')["step"] == 0
     reply = _ask(socket, b'{"op": "step", "target": [0, 0, 172], "id": "a"}')
     assert reply["ok"] and reply["step"] == 1 and reply["id"] == "a"
@@ -117,7 +123,7 @@ def test_ten_thousand_random_byte_strings(server):
     for index in range(10_000):
         payload = rng.integers(0, 256, size=int(rng.integers(0, 200)), dtype=np.uint8).tobytes()
         reply = _ask(noisy, payload)
-        assert reply["ok"] is False, payload
+        assert reply["ok"] is False and not reply["error"].startswith("internal"), payload
         if index % 1000 == 0:
             top += 2.0
             assert _ask(steady, json.dumps({"op": "step", "target": [0, 0, top]}).encode())["ok"]

@@ -21,7 +21,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from contiplan.errors import ConfigurationError, FileFormatError, InvalidInputError
+from contiplan.errors import (
+    ConfigurationError,
+    ContiplanError,
+    FileFormatError,
+    InvalidInputError,
+)
 from contiplan.kinematics.pcc import backbone_kernel, forward_kinematics, forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot, check_config, load_robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
@@ -190,7 +195,7 @@ class Session:
             ConfigurationError: ``config`` does not fit the robot.
             SceneError: An obstacle touches the starting body.
         """
-        start = self.robot.initial_config() if config is None else check_config(self.robot, config)
+        start = self.robot.initial_config() if config is None else _check_start(self.robot, config)
         if self.scene is not None:
             from contiplan.obstacles.adjustment import check_start_clearance
 
@@ -266,7 +271,8 @@ class Session:
         outcome, limits = step_outcome(result)
         self._track.append(point)
         forward_kinematics_kernel(config, self._joints, self._frames)
-        tip_error = float(np.linalg.norm(self._joints[-1] - point))
+        tip = self._joints[-1]
+        tip_error = math.hypot(tip[0] - point[0], tip[1] - point[1], tip[2] - point[2])
         deviation = self._track.deviation(config)
         self._points.append(point)
         self._configs.append(config)
@@ -413,6 +419,13 @@ class Session:
 def _check_point(value: object) -> np.ndarray:
     """Three finite numbers (not booleans) as an array (3,)."""
     if (
+        type(value) is list  # the fast path: a list of floats, as JSON decodes a point
+        and len(value) == 3
+        and all(type(v) is float for v in value)
+        and math.isfinite(value[0] + value[1] + value[2])
+    ):
+        return np.array(value)
+    if (
         not isinstance(value, list | tuple | np.ndarray)
         or len(value) != 3
         or any(isinstance(v, bool | np.bool_) for v in value)
@@ -420,13 +433,26 @@ def _check_point(value: object) -> np.ndarray:
         raise ConfigurationError(f"a target is three numbers [x, y, z] in mm, got {value!r:.80}")
     try:
         point = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigurationError(
             f"a target is three numbers [x, y, z] in mm, got {value!r:.80}"
         ) from None
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise ConfigurationError(f"a target is three finite numbers, got {value!r:.80}")
     return point
+
+
+def _check_start(robot: Robot, config: object) -> np.ndarray:
+    """``check_config``, with anything that is not numbers (text, nesting, huge integers) a
+    ConfigurationError too."""
+    try:
+        return check_config(robot, config)
+    except ContiplanError:
+        raise
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigurationError(
+            f"a configuration is {3 * robot.n} numbers [L.., phi.., theta..], got {config!r:.80}"
+        ) from None
 
 
 def _check_points(values: object) -> np.ndarray:
