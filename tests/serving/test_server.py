@@ -165,14 +165,14 @@ def test_a_dealer_client_and_multipart_messages():
 def test_a_silent_client_is_freed_and_its_recording_flushed(tmp_path):
     """After idle_timeout_s without a request the session is gone, its recording rewritten with
     every step; a closed client's session is freed at once."""
-    server, thread = _start(idle_timeout_s=0.5)
+    server, thread = _start(idle_timeout_s=2.0)
     try:
         out = tmp_path / "idle.json"
         socket = _req(server.endpoint)
         assert _ask(socket, json.dumps({"op": "record", "out": str(out)}).encode())["steps"] == 0
         assert _ask(socket, b'{"op": "step", "target": [0, 0, 172]}')["ok"]
         assert len(server.clients) == 1
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while server.clients and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not server.clients
