@@ -134,9 +134,10 @@ class LiveViewer:
         if self._ticker is not None:
             self._ticker.join(timeout=5)
             self._ticker = None
-        if self._server is not None:
-            close_server(self._server)
-            self._server = None
+        with self._lock:  # no drawing (a button's callback) on a closing server
+            if self._server is not None:
+                close_server(self._server)
+                self._server = None
 
     def wait(self) -> None:
         """Block until Ctrl-C or SIGTERM (or :meth:`stop`), then stop."""
