@@ -135,9 +135,9 @@ class LiveViewer:
             self._ticker.join(timeout=5)
             self._ticker = None
         with self._lock:  # no drawing (a button's callback) on a closing server
-            if self._server is not None:
-                close_server(self._server)
-                self._server = None
+            server, self._server = self._server, None
+        if server is not None:
+            close_server(server)
 
     def wait(self) -> None:
         """Block until Ctrl-C or SIGTERM (or :meth:`stop`), then stop."""
