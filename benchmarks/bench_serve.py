@@ -107,11 +107,11 @@ def _row(planner: str, mode: str, runs: list[dict], duration: float) -> dict:
         "out_of_order": sum(r["disorder"] for r in runs),
         "errors": sum(r["errors"] for r in runs),
         "late_ticks": sum(r["late"] for r in runs),
-        "rss_growth_mb": float("nan"),
+        "rss_growth_mb": "-",
         "p99_goal": "met" if np.percentile(times, 99) <= GOAL_P99_S else "missed",
     }
     if "rss_start_mb" in runs[0]:
-        row["rss_growth_mb"] = runs[0]["rss_end_mb"] - runs[0]["rss_start_mb"]
+        row["rss_growth_mb"] = f"{runs[0]['rss_end_mb'] - runs[0]['rss_start_mb']:.2f}"
     return row
 
 

@@ -236,13 +236,7 @@ def _cmd_view_live(args: argparse.Namespace) -> int:
     from contiplan.serving.session import Session
     from contiplan.viz.live import LiveViewer
 
-    scene = None
-    if args.obstacles is not None:
-        from contiplan.obstacles.loading import load_scene
-
-        scene = load_scene(args.obstacles)
-    params = dict(_parse_param(text) for text in args.param)
-    session = Session(args.robot, args.planner, scene, params, step_mm=args.step)
+    session = Session(**_session_options(args))
     viewer = LiveViewer(session, rate_hz=args.rate, record_path=args.out).start(port=args.port)
     print(
         f"live {session.planner.name} on {session.robot.name} at {viewer.url}; Record writes "
@@ -283,14 +277,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         if args.curve_secret is None or args.curve_clients is None:
             raise InvalidInputError("CURVE needs both --curve-secret and --curve-clients")
         curve = CurveKeys(FilePath(args.curve_secret), FilePath(args.curve_clients))
-    scene = None
-    if args.obstacles is not None:
-        from contiplan.obstacles.loading import load_scene
-
-        scene = load_scene(args.obstacles)
     server = Server(
-        args.robot, args.planner, scene, dict(_parse_param(text) for text in args.param),
-        bind=args.bind, step_mm=args.step, idle_timeout_s=args.idle_timeout,
+        **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
         allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
         target_period_s=args.target_period,
     )  # fmt: skip
@@ -300,6 +288,30 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     server.serve_until_signalled(announce)
     return 0
+
+
+def _session_arguments(parser: argparse.ArgumentParser, note: str, robot_required: bool) -> None:
+    """The options of a steering session (serve, view --live)."""
+    parser.add_argument("--robot", required=robot_required, help=f"{note}sim3, proto2 or a TOML")
+    parser.add_argument("--planner", default="pahf-refine", help=f"{note}planner (pahf-refine)")
+    parser.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help=f"{note}planner option (repeatable)",
+    )  # fmt: skip
+    parser.add_argument("--obstacles", help=f"{note}scene TOML file")
+    parser.add_argument("--step", type=float, default=2.0, help=f"{note}path step in mm (2)")
+
+
+def _session_options(args: argparse.Namespace) -> dict[str, object]:
+    """Session keyword arguments (robot, planner, scene, params, step_mm) from the options."""
+    scene = None
+    if args.obstacles is not None:
+        from contiplan.obstacles.loading import load_scene
+
+        scene = load_scene(args.obstacles)
+    params = dict(_parse_param(text) for text in args.param)
+    return {"robot": args.robot, "planner": args.planner, "scene": scene, "params": params,
+            "step_mm": args.step}  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -396,14 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("results", nargs="*", help="result JSON file(s), shown side by side")
     view.add_argument("--port", type=int, default=8080, help="port on 127.0.0.1 (default 8080)")
     view.add_argument("--live", action="store_true", help="steer a robot: drag the target")
-    view.add_argument("--robot", help="--live: sim3, proto2 or a robot TOML file")
-    view.add_argument("--planner", default="pahf-refine", help="--live: planner (pahf-refine)")
-    view.add_argument(
-        "--param", action="append", default=[], metavar="KEY=VALUE",
-        help="--live: planner option (repeatable)",
-    )  # fmt: skip
-    view.add_argument("--obstacles", help="--live: scene TOML file")
-    view.add_argument("--step", type=float, default=2.0, help="--live: path step in mm (2)")
+    _session_arguments(view, "--live: ", robot_required=False)
     view.add_argument("--rate", type=float, default=20.0, help="--live: path points a second")
     view.add_argument("--out", default="live-run.json", help="--live: file Record writes")
     view.set_defaults(func=_cmd_view)
@@ -411,15 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
     serve = commands.add_parser(
         "serve", help="steer a robot over ZeroMQ: a session a client (docs/serving.md)"
     )
-    serve.add_argument("--robot", required=True, help="sim3, proto2 or a robot TOML file")
-    serve.add_argument("--planner", default="pahf-refine", help="planner (default pahf-refine)")
-    serve.add_argument(
-        "--param", action="append", default=[], metavar="KEY=VALUE",
-        help="planner option (repeatable)",
-    )  # fmt: skip
-    serve.add_argument("--obstacles", help="scene TOML file")
+    _session_arguments(serve, "", robot_required=True)
     serve.add_argument("--bind", default="tcp://127.0.0.1:5555", help="ZeroMQ endpoint")
-    serve.add_argument("--step", type=float, default=2.0, help="resampling step in mm")
     serve.add_argument(
         "--idle-timeout", type=float, default=60.0, help="free a silent client's session (s)"
     )

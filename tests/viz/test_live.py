@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -20,6 +18,7 @@ from tests.viz.test_viewer import (  # noqa: F401  (browser is a fixture)
     _scene_mask,
     _screenshot,
     _wait_until,
+    assert_only_local_requests,
     browser,
 )
 
@@ -101,10 +100,4 @@ def test_browser_shows_the_body_follow_a_target_moved_by_the_server(browser, tmp
         np.testing.assert_allclose(run.path_points[-1], goal)
     finally:
         viewer.stop()
-    requests = [
-        json.loads(entry["message"])["message"]["params"]["request"]["url"]
-        for entry in browser.get_log("performance")
-        if json.loads(entry["message"])["message"]["method"] == "Network.requestWillBeSent"
-    ]
-    local = ("http://127.0.0.1:", "ws://127.0.0.1:", "data:", "blob:", "chrome:", "about:")
-    assert requests and all(url.startswith(local) for url in requests), requests
+    assert_only_local_requests(browser)

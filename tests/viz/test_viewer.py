@@ -239,9 +239,14 @@ def test_browser_draws_the_robot_and_the_slider_moves_it(browser, path3_result):
         _wait_until(lambda: viewer.step > 0, 15, "Play to advance the step")
     finally:
         viewer.stop()
+    assert_only_local_requests(browser)
+
+
+def assert_only_local_requests(driver) -> None:
+    """Chromium's network log holds requests, and none leaves 127.0.0.1."""
     requests = [
         json.loads(entry["message"])["message"]["params"]["request"]["url"]
-        for entry in browser.get_log("performance")
+        for entry in driver.get_log("performance")
         if json.loads(entry["message"])["message"]["method"] == "Network.requestWillBeSent"
     ]
     local = ("http://127.0.0.1:", "ws://127.0.0.1:", "data:", "blob:", "chrome:", "about:")

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import threading
-import time
 from typing import Any
 
 import numpy as np
@@ -34,7 +32,9 @@ from contiplan.viz.viewer import (
     draw_body,
     draw_obstacles,
     open_server,
+    page_url,
     stage,
+    wait_for_signal,
 )
 
 DEFAULT_RATE_HZ = 20.0
@@ -123,10 +123,7 @@ class LiveViewer:
     @property
     def url(self) -> str:
         """The page's address (after :meth:`start`)."""
-        if self.port is None:
-            raise InvalidInputError("the viewer is not running")
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return page_url(self.host, self.port)
 
     def stop(self) -> None:
         """Stop the ticker and the server (idempotent)."""
@@ -141,19 +138,7 @@ class LiveViewer:
 
     def wait(self) -> None:
         """Block until Ctrl-C or SIGTERM (or :meth:`stop`), then stop."""
-        previous = {}
-        if threading.current_thread() is threading.main_thread():
-            for number in (signal.SIGINT, signal.SIGTERM):
-                previous[number] = signal.signal(number, lambda *_: self._stopping.set())
-        try:
-            while not self._stopping.is_set():
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
-            self.stop()
+        wait_for_signal(self._stopping, self.stop)
 
     def __enter__(self) -> LiveViewer:
         return self

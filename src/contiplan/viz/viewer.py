@@ -96,6 +96,31 @@ def close_server(server: Any) -> None:
         server.stop()
 
 
+def page_url(host: str, port: int | None) -> str:
+    """``http://host:port/`` of a running page (InvalidInputError before it runs)."""
+    if port is None:
+        raise InvalidInputError("the viewer is not running")
+    return f"http://{f'[{host}]' if ':' in host else host}:{port}/"
+
+
+def wait_for_signal(stopping: threading.Event, stop: Any) -> None:
+    """Block until Ctrl-C or SIGTERM sets ``stopping`` (or another thread does), then ``stop()``."""
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        # Explicit handlers: a shell may start a background job with SIGINT ignored.
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, lambda *_: stopping.set())
+    try:
+        while not stopping.is_set():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        stop()
+
+
 def draw_body(server: Any, prefix: str, robot: Any, body: np.ndarray, offset: np.ndarray) -> None:
     """Draw (or redraw) a body as coloured tubes, one a segment, and its tip as a dot.
 
@@ -261,10 +286,7 @@ class Viewer:
     @property
     def url(self) -> str:
         """The page's address (after :meth:`start`)."""
-        if self.port is None:
-            raise InvalidInputError("the viewer is not running")
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return page_url(self.host, self.port)
 
     def stop(self) -> None:
         """Stop playing and shut the server down (idempotent)."""
@@ -285,20 +307,7 @@ class Viewer:
 
     def wait(self) -> None:
         """Block until Ctrl-C or SIGTERM (or :meth:`stop` from another thread), then stop."""
-        previous = {}
-        if threading.current_thread() is threading.main_thread():
-            # Explicit handlers: a shell may start a background job with SIGINT ignored.
-            for number in (signal.SIGINT, signal.SIGTERM):
-                previous[number] = signal.signal(number, lambda *_: self._stopping.set())
-        try:
-            while not self._stopping.is_set():
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
-            self.stop()
+        wait_for_signal(self._stopping, self.stop)
 
     # -- state ------------------------------------------------------------------------------
 
