@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 from typing import Any
 
 import numpy as np
@@ -24,17 +23,12 @@ from contiplan.kinematics.pcc import backbone_points
 from contiplan.planners.outcome import Outcome
 from contiplan.serving.session import Session, SessionStep
 from contiplan.viz.viewer import (
-    DEFAULT_PORT,
     SCENE_UNITS_PER_MM,
+    BrowserPage,
     _cell,
-    check_loopback,
-    close_server,
     draw_body,
     draw_obstacles,
-    open_server,
-    page_url,
     stage,
-    wait_for_signal,
 )
 
 DEFAULT_RATE_HZ = 20.0
@@ -66,7 +60,7 @@ def live_numbers(session: Session, step: SessionStep | None, note: str = "") -> 
     return "\n".join(lines)
 
 
-class LiveViewer:
+class LiveViewer(BrowserPage):
     """A browser page to steer one session.
 
     Args:
@@ -79,6 +73,8 @@ class LiveViewer:
         target: Where the head is going (3,), mm.
         last_step: The last step taken (or refused), None before any.
     """
+
+    label = "contiplan live"
 
     def __init__(
         self,
@@ -97,54 +93,7 @@ class LiveViewer:
         self.last_step: SessionStep | None = None
         self._waiting = False  # after a miss: hold until the target moves
         self._note = ""
-        self._server: Any = None
-        self._handles: dict[str, Any] = {}
-        self._lock = threading.RLock()
-        self._stopping = threading.Event()
-        self._ticker: threading.Thread | None = None
-        self.host = "127.0.0.1"
-        self.port: int | None = None
-
-    # -- life cycle -------------------------------------------------------------------------
-
-    def start(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> LiveViewer:
-        """Serve on ``host:port`` (loopback only; port 0 picks a free one)."""
-        if self._server is not None:
-            raise InvalidInputError("the viewer is already running")
-        host = check_loopback(host)
-        self._server = open_server(host, port, label="contiplan live")
-        self.host, self.port = host, self._server.get_port()
-        self._stopping.clear()
-        self._build()
-        self._ticker = threading.Thread(target=self._tick_loop, name="live-ticker", daemon=True)
-        self._ticker.start()
-        return self
-
-    @property
-    def url(self) -> str:
-        """The page's address (after :meth:`start`)."""
-        return page_url(self.host, self.port)
-
-    def stop(self) -> None:
-        """Stop the ticker and the server (idempotent)."""
-        self._stopping.set()
-        if self._ticker is not None:
-            self._ticker.join(timeout=5)
-            self._ticker = None
-        with self._lock:  # no drawing (a button's callback) on a closing server
-            server, self._server = self._server, None
-        if server is not None:
-            close_server(server)
-
-    def wait(self) -> None:
-        """Block until Ctrl-C or SIGTERM (or :meth:`stop`), then stop."""
-        wait_for_signal(self._stopping, self.stop)
-
-    def __enter__(self) -> LiveViewer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+        super().__init__()
 
     # -- steering ---------------------------------------------------------------------------
 
@@ -198,7 +147,7 @@ class LiveViewer:
             self.set_target(self.session.last_point)
             self._draw()
 
-    def _tick_loop(self) -> None:
+    def _loop(self) -> None:
         period = 1.0 / self.rate_hz
         while not self._stopping.wait(period):
             self.advance()

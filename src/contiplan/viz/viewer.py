@@ -20,7 +20,7 @@ import socket
 import threading
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -229,7 +229,80 @@ def numbers_markdown(runs: Sequence[RunData], step: int) -> str:
     return "\n".join(lines)
 
 
-class Viewer:
+class BrowserPage:
+    """The life cycle of a viser page on the loopback interface, with a background loop.
+
+    Subclasses draw the page in ``_build`` (``self._server`` is up) and run ``_loop`` in a
+    thread until ``self._stopping`` is set; drawing holds ``self._lock``.
+
+    Attributes:
+        host: The interface served (loopback).
+        port: The port, once started.
+    """
+
+    label = "contiplan viewer"
+
+    def __init__(self) -> None:
+        self._server: Any = None
+        self._handles: dict[str, Any] = {}
+        self._lock = threading.RLock()
+        self._stopping = threading.Event()
+        self._worker: threading.Thread | None = None
+        self.host = "127.0.0.1"
+        self.port: int | None = None
+
+    def _build(self) -> None:
+        raise NotImplementedError
+
+    def _loop(self) -> None:
+        raise NotImplementedError
+
+    def start(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> Self:
+        """Serve the page on ``host:port`` (loopback only; port 0 picks a free one).
+
+        Raises:
+            InvalidInputError: The port is in use, or the host is not a loopback address.
+        """
+        if self._server is not None:
+            raise InvalidInputError("the viewer is already running")
+        host = check_loopback(host)
+        self._server = open_server(host, port, self.label)
+        self.host, self.port = host, self._server.get_port()
+        self._stopping.clear()
+        self._handles.clear()
+        self._build()
+        self._worker = threading.Thread(target=self._loop, name=self.label, daemon=True)
+        self._worker.start()
+        return self
+
+    @property
+    def url(self) -> str:
+        """The page's address (after :meth:`start`)."""
+        return page_url(self.host, self.port)
+
+    def stop(self) -> None:
+        """Stop the loop and shut the server down (idempotent)."""
+        self._stopping.set()
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+            self._worker = None
+        with self._lock:  # no drawing (a button's callback) on a closing server
+            server, self._server = self._server, None
+        if server is not None:
+            close_server(server)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self) -> None:
+        """Block until Ctrl-C or SIGTERM (or :meth:`stop` from another thread), then stop."""
+        wait_for_signal(self._stopping, self.stop)
+
+
+class Viewer(BrowserPage):
     """A browser viewer of one or several runs.
 
     Args:
@@ -253,61 +326,13 @@ class Viewer:
         self.max_step = max(run.steps for run in runs)
         self.step = self.max_step
         self._offsets = run_offsets(runs)
-        self._server: Any = None
-        self._handles: dict[str, Any] = {}
-        self._lock = threading.RLock()
         self._playing = threading.Event()
-        self._stopping = threading.Event()
-        self._player: threading.Thread | None = None
-        self.host = "127.0.0.1"
-        self.port: int | None = None
-
-    # -- life cycle -------------------------------------------------------------------------
-
-    def start(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> Viewer:
-        """Serve the viewer on ``host:port`` (loopback only; port 0 picks a free one).
-
-        Raises:
-            InvalidInputError: The port is in use, or the host is not a loopback address.
-        """
-        if self._server is not None:
-            raise InvalidInputError("the viewer is already running")
-        host = check_loopback(host)
-        server = open_server(host, port)
-        self._server = server
-        self.host, self.port = host, server.get_port()
-        self._stopping.clear()
-        self._handles.clear()
-        self._build()
-        self._player = threading.Thread(target=self._play_loop, name="viewer-play", daemon=True)
-        self._player.start()
-        return self
-
-    @property
-    def url(self) -> str:
-        """The page's address (after :meth:`start`)."""
-        return page_url(self.host, self.port)
+        super().__init__()
 
     def stop(self) -> None:
         """Stop playing and shut the server down (idempotent)."""
-        self._stopping.set()
         self._playing.clear()
-        if self._player is not None:
-            self._player.join(timeout=5)
-            self._player = None
-        if self._server is not None:
-            close_server(self._server)
-            self._server = None
-
-    def __enter__(self) -> Viewer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def wait(self) -> None:
-        """Block until Ctrl-C or SIGTERM (or :meth:`stop` from another thread), then stop."""
-        wait_for_signal(self._stopping, self.stop)
+        super().stop()
 
     # -- state ------------------------------------------------------------------------------
 
@@ -428,7 +453,7 @@ class Viewer:
         if button is not None:
             button.label = "Pause" if self.playing else "Play"
 
-    def _play_loop(self) -> None:
+    def _loop(self) -> None:
         while not self._stopping.is_set():
             if not self._playing.wait(timeout=0.2):
                 continue
