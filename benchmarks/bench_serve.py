@@ -5,7 +5,9 @@ every 1/rate s for ``--duration`` s (Path3 of sim3 over and over, a ``reset`` af
 since no robot follows a path for 60 s; resets are not timed) and times each reply. Every reply
 must arrive (1 s timeout), be ``ok`` and carry its request's id (none lost, none out of
 order). The server's resident size is read from /proc after the first second and at the end.
-Then ten clients (threads, each its own socket) step at 100 Hz each at once. Run: ``make bench``
+Then ten clients (threads, each its own socket) step at 100 Hz each at once. A first row per
+planner times the server's own work for a step request, in this process without a socket
+(at most 10 s of back-to-back requests). Run: ``make bench``
 or ``.venv/bin/python benchmarks/bench_serve.py --duration 60``.
 """
 
@@ -115,6 +117,27 @@ def _row(planner: str, mode: str, runs: list[dict], duration: float) -> dict:
     return row
 
 
+def _in_process(planner: str, points: np.ndarray, duration: float) -> dict:
+    """The server's own time for a step request (decode, session step, encode), no socket."""
+    from contiplan.serving.protocol import encode_reply
+    from contiplan.serving.server import Server
+
+    server = Server("sim3", planner, bind="tcp://127.0.0.1:*")
+    requests = [json.dumps({"op": "step", "target": p.tolist()}).encode() for p in points]
+    times, errors = [], 0
+    clock = time.perf_counter
+    deadline = clock() + duration
+    while clock() < deadline:
+        server.handle(b"bench", b'{"op": "reset"}')
+        for request in requests:
+            start = clock()
+            reply = server.handle(b"bench", request)
+            encode_reply(reply)
+            times.append(clock() - start)
+            errors += not reply["ok"]
+    return {"times": np.array(times), "lost": 0, "disorder": 0, "errors": errors, "late": 0}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds a run (60)")
@@ -129,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     points = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0).points
     rows = []
     for planner in args.planners.split(","):
+        rows.append(_row(planner, "in process, no socket",
+                         [_in_process(planner, points, min(args.duration, 10.0))],
+                         args.duration))  # fmt: skip
         process = subprocess.Popen(
             [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
              planner, "--bind", "tcp://127.0.0.1:*"],
