@@ -197,7 +197,6 @@ class Server:
         self.endpoint: str | None = None
         self.ready = threading.Event()
         self._stopping = threading.Event()
-        self._warnings: list[str] = []
 
     # -- requests ---------------------------------------------------------------------------
 
@@ -256,7 +255,6 @@ class Server:
 
     def _note(self, warning: str | None) -> None:
         if warning:
-            self._warnings.append(warning)
             print(f"contiplan serve: {warning}", file=sys.stderr)
 
     # -- the loop ---------------------------------------------------------------------------
@@ -330,9 +328,14 @@ class Server:
                 reply = self.handle(identity, body[0])
             else:
                 reply = error_reply(ProtocolError("a request is one JSON object in one frame"))
+            try:
+                payload = encode_reply(reply)
+            except (TypeError, ValueError) as exc:  # a bug: answer it, keep serving
+                print(f"contiplan serve: internal error (please report): {exc!r}", file=sys.stderr)
+                payload = encode_reply(error_reply(exc, reply.get("id")))
             # A client whose queue is full (it stopped reading) loses this reply.
             with contextlib.suppress(zmq.Again):
-                socket.send_multipart([*envelope, encode_reply(reply)], zmq.NOBLOCK)
+                socket.send_multipart([*envelope, payload], zmq.NOBLOCK)
 
     def serve_until_signalled(self, announce: Any = None) -> None:
         """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""
