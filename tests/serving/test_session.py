@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 
@@ -245,3 +246,20 @@ def test_positions_beyond_an_actuator_limit_are_named_and_not_set_points(tmp_pat
     assert all(s.outside_limits for s in steps[first:])  # segment 1 only grows on this path
     np.testing.assert_allclose(session.setpoints(5000)[-1].positions, steps[first - 1].actuators,
                                atol=1e-9)  # fmt: skip
+
+
+def test_a_recording_is_read_by_plot_animate_and_trajectory(tmp_path):
+    """The commands that take result files take a session's recording."""
+    from contiplan.cli import main
+
+    session = Session(TENDONS, "pahf")
+    session.follow([session.last_point + np.array([10.0, 0.0, 12.0])])
+    out = session.record(tmp_path / "rec.json")
+    assert main(["plot", str(out), "--out", str(tmp_path / "rec.png")]) == 0
+    assert main(["animate", str(out), "--out", str(tmp_path / "rec.gif"), "--max-frames", "3"]) == 0
+    assert (
+        main(["trajectory", str(out), "--robot", TENDONS, "--out", str(tmp_path / "t.json")]) == 0
+    )
+    trajectory = json.loads((tmp_path / "t.json").read_text())
+    assert trajectory["joint_names"] == list(session.actuator_names)
+    assert (tmp_path / "rec.png").stat().st_size > 0 and (tmp_path / "rec.gif").stat().st_size > 0
