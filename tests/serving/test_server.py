@@ -313,3 +313,27 @@ def test_setpoints_over_the_socket():
     finally:
         server.stop()
         thread.join(10)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["serve", "--robot", "sim3", "--bind", "tcp://0.0.0.0:5555"], "not a loopback"),
+        (["serve", "--robot", "sim3", "--allow-remote"], "CURVE"),
+        (["serve", "--robot", "sim3", "--curve-secret", "x"], "both"),
+        (["serve", "--robot", "sim3", "--planner", "nope"], "unknown planner"),
+        (["serve", "--robot", "sim3", "--cycle", "-1"], "cycle_s"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--idle-timeout", "0"],
+         "idle timeout"),
+        (["view", "--live"], "needs --robot"),
+        (["view"], "needs result file"),
+        (["view", "--live", "--robot", "sim3", "r.json"], "no result files"),
+    ],
+)  # fmt: skip
+def test_cli_refuses_bad_serving_options(argv, message, capsys):
+    """One line on stderr, exit status 2, before anything is served."""
+    from contiplan.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

@@ -172,6 +172,11 @@ class Session:
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
             raise InvalidInputError(f"max_steps must be a positive integer, got {max_steps!r}")
         self.max_steps = max_steps
+        for name, value in (("cycle_s", cycle_s), ("target_period_s", target_period_s)):
+            if not (value is None and name == "target_period_s") and not (
+                isinstance(value, int | float) and 0 < value < math.inf
+            ):
+                raise InvalidInputError(f"{name} must be a positive number of s, got {value!r}")
         self._actuators = actuator_map(self.robot)
         self.actuator_names: tuple[str, ...] = tuple(self._actuators.names)
         self._setpoints = setpoint_generator(self._actuators, cycle_s, target_period_s)
