@@ -13,11 +13,15 @@ import pytest
 
 from contiplan.cli import main
 from contiplan.kinematics.robot import BUILTIN_ROBOTS
+from contiplan.paths.path import Path
+from contiplan.planners.pahf import DEFAULT_IV
+from contiplan.planners.registry import make_planner
 
 PATH1 = "pcc:60,0,0,0,1.2566370614,0"
 
 
 def _track(tmp_path, *extra: str, out: str = "r.json") -> tuple[int, object]:
+    """``contiplan track`` of PATH1 on sim3 with pahf (``extra`` may name another planner)."""
     target = tmp_path / out
     args = ["track", "--robot", "sim3", "--path", PATH1, "--planner", "pahf", "--out", str(target)]
     return main([*args, *extra]), target
@@ -49,6 +53,25 @@ def test_track_writes_a_spec_8_result(tmp_path, capsys):
     assert "error 11.79" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
+def test_iv_from_the_command_line(tmp_path, planner):
+    """``--iv`` and ``--param iv=...`` give the planner that IV: the file records it, and the
+    run is the API's with that IV (and not the default IV's)."""
+    robot = BUILTIN_ROBOTS["sim3"]
+    path = Path.from_pcc(robot, [60, 0, 0, 0, 1.2566370614, 0])
+    expected = make_planner(planner, robot, iv=(6.0, 3.0, 1.0)).track(path).error_mm
+    default = make_planner(planner, robot, iv=DEFAULT_IV).track(path).error_mm
+    assert abs(expected - default) > 1e-3
+    args = ["--planner", planner]
+    for option in (["--iv", "6,3,1"], ["--param", "iv=6,3,1"]):
+        status, target = _track(tmp_path, *args, *option)
+        assert status == 0
+        data = json.loads(target.read_text())
+        assert data["planner"]["params"]["iv"] == [6.0, 3.0, 1.0]
+        assert data["planner"]["params"]["iv_source"] == "given"
+        assert data["error_mm"] == pytest.approx(expected, abs=1e-12)
+
+
 def test_track_from_a_csv_file_and_a_toml_robot(tmp_path):
     """A TOML robot and a CSV polyline path work end to end."""
     robot = tmp_path / "arm.toml"
@@ -74,6 +97,17 @@ BAD_INPUTS = {
     "iv four numbers": ["--iv", "1,2,3,4"],
     "iv not numbers": ["--iv", "a,b,c"],
     "iv nan": ["--iv", "nan,0,0"],
+    "param iv two numbers": ["--param", "iv=1,2"],
+    "param iv negative k_L": ["--param", "iv=-1,0,0"],
+    "param iv nan": ["--param", "iv=1,nan,0"],
+    "param iv a word": ["--param", "iv=abc"],
+    "param iv and --iv": ["--iv", "1,2,3", "--param", "iv=1,2,3"],
+    "iv for a planner without one": ["--planner", "fabrik", "--iv", "1,2,3"],
+    "iv-model for a planner without one": ["--planner", "fabrik", "--iv-model", "m.npz"],
+    "param iv for a planner without one": ["--planner", "fabrik", "--param", "iv=1,2,3"],
+    "iv and iv-model": ["--iv", "1,2,3", "--iv-model", "m.npz"],
+    "pahf-refine iv nan": ["--planner", "pahf-refine", "--iv", "nan,0,0"],
+    "pahf-refine param iv negative k_L": ["--planner", "pahf-refine", "--param", "iv=-1,0,0"],
     "step zero": ["--step", "0"],
     "step negative": ["--step", "-2"],
     "step not a number": ["--step", "two"],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path as FilePath
@@ -41,11 +42,14 @@ def _parse_numbers(text: str, count: int, what: str) -> list[float]:
 
 
 def _parse_param(text: str) -> tuple[str, object]:
-    """``KEY=VALUE`` with VALUE an int, a float, true/false or a word."""
+    """``KEY=VALUE`` with VALUE an int, a float, true/false, comma-separated numbers or a word."""
     key, sep, value = text.partition("=")
     if not sep or not key.strip().isidentifier():
         raise InvalidInputError(f"--param must be KEY=VALUE, got {text!r}")
     value = value.strip()
+    if "," in value:
+        fields = value.split(",")
+        return key.strip(), _parse_numbers(value, len(fields), f"--param {key.strip()}")
     for convert in (int, float):
         try:
             number = convert(value)
@@ -62,34 +66,32 @@ def _parse_param(text: str) -> tuple[str, object]:
 def _cmd_track(args: argparse.Namespace) -> int:
     from contiplan.io import write_result
     from contiplan.kinematics.robot import load_robot
+    from contiplan.learning import planner_iv
     from contiplan.paths.path import load_path
     from contiplan.planners.registry import make_planner, planner_class
 
     robot = load_robot(args.robot)
-    planner_class(args.planner)  # unknown names fail before any work
+    cls = planner_class(args.planner)  # unknown names fail before any work
     params: dict[str, object] = dict(_parse_param(text) for text in args.param)
-    if args.iv is not None:
-        if args.planner != "pahf":
-            raise PlannerError(f"--iv applies to the pahf planner only, not {args.planner!r}")
-        params["iv"] = _parse_numbers(args.iv, 3, "--iv")
+    iv = None if args.iv is None else _parse_numbers(args.iv, 3, "--iv")
+    if "iv" in params and cls.inputs.iv:
+        if iv is not None:
+            raise PlannerError("give --iv or --param iv=..., not both")
+        iv = params.pop("iv")
     path = load_path(args.path, robot, args.step)
-    if args.iv_model is not None and (args.planner != "pahf" or args.iv is not None):
-        raise PlannerError("--iv-model applies to the pahf planner without --iv")
-    if args.planner == "pahf" and args.iv is None:
-        from contiplan.learning import choose_iv
-
-        # the network's IV for a PCC path (shipped model or --iv-model), else the default
-        choice = choose_iv(robot, path, args.iv_model)
+    # a given IV, else the network's for a PCC path (if the planner asks), else the default
+    choice = planner_iv(cls, robot, path, iv, args.iv_model)
+    if choice is not None:
         params.update(choice.pahf_options)
         if choice.notice:
             print(f"contiplan: note: {choice.notice}", file=sys.stderr)
     scene = None
     if args.obstacles is not None:
         from contiplan.obstacles.loading import load_scene
-        from contiplan.obstacles.report import accepts_scene, clearance_summary
+        from contiplan.obstacles.report import clearance_summary
 
         scene = load_scene(args.obstacles)
-        if accepts_scene(planner_class(args.planner)):
+        if cls.inputs.scene:
             params["scene"] = scene  # pahf adjusts its posture, optimal keeps clear
     planner = make_planner(args.planner, robot, **params)
     result = planner.track(path, progress=sys.stderr.isatty(), scene=scene)
@@ -212,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--path", required=True, help="pcc:L1,..,Ln,phi1,..,phin,theta1,..,thetan or a CSV file"
     )
     track.add_argument("--planner", required=True, help=f"one of {', '.join(planner_names())}")
-    track.add_argument("--iv", help="pahf auxiliary-point parameters kL,theta_rot,theta_y")
-    track.add_argument("--iv-model", help="pahf: IV model file to use instead of the shipped one")
+    track.add_argument("--iv", help="PAHF's auxiliary-point parameters kL,theta_rot,theta_y")
+    track.add_argument("--iv-model", help="IV model file to predict the IV (planners taking one)")
     track.add_argument(
         "--param", action="append", default=[], metavar="KEY=VALUE",
         help="planner option, e.g. particles=50 or tolerance_mm=1e-4 (repeatable)",
@@ -297,6 +299,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("contiplan: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        # Not bad input but a bug: say so in one line (CONTIPLAN_TRACEBACK=1 shows where).
+        if os.environ.get("CONTIPLAN_TRACEBACK"):
+            raise
+        print(
+            f"contiplan: internal error (a bug; please report it with this line): "
+            f"{type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -134,8 +134,10 @@ def test_pahf_without_model_or_pcc_says_so_and_uses_the_default(tmp_path, capsys
     assert status == 0 and "no PCC parameters" in err and len(err.strip().splitlines()) == 1
 
 
-def test_iv_model_option_uses_the_file_and_refuses_another_robot(tmp_path, capsys, sim3):
-    """`--iv-model M` predicts with M for its robot; for another robot: exit 2, one line."""
+@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
+def test_iv_model_option_uses_the_file_and_refuses_another_robot(tmp_path, capsys, sim3, planner):
+    """`--iv-model M` predicts with M for its robot, for every planner that takes an IV; for
+    another robot: exit 2, one line."""
     from contiplan.learning.grid import IVGrid
     from contiplan.learning.training import TrainingOptions, fit_model
     from tests.learning.test_network import _synthetic
@@ -145,7 +147,7 @@ def test_iv_model_option_uses_the_file_and_refuses_another_robot(tmp_path, capsy
     model = fit_model(data, np.arange(40), TrainingOptions(hidden_layers=(4,), max_iter=5), 0)
     model.save(tmp_path / "mine.ivmodel.npz")
     out = tmp_path / "r.json"
-    common = ["--path", "pcc:60,0,0,0,1.2,0", "--planner", "pahf", "--out", str(out)]
+    common = ["--path", "pcc:60,0,0,0,1.2,0", "--planner", planner, "--out", str(out)]
     status, _, err = _run(
         capsys,
         "track",
@@ -158,6 +160,8 @@ def test_iv_model_option_uses_the_file_and_refuses_another_robot(tmp_path, capsy
     assert status == 0, err
     params = json.loads(out.read_text())["planner"]["params"]
     assert params["iv_source"] == "model:mine.ivmodel.npz"
+    predicted = model.predict(np.array([[60.0, 0.0, 0.0, 0.0, 1.2, 0.0]]))[0]
+    np.testing.assert_allclose(params["iv"], predicted, rtol=0, atol=1e-12)
     assert np.any(np.all(np.isclose(grid.ivs(), params["iv"]), axis=1))
     out.unlink()
     status, _, err = _run(

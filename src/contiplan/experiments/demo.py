@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from contiplan.kinematics.robot import BUILTIN_ROBOTS
+from contiplan.learning import planner_iv
 from contiplan.paths.path import DEFAULT_STEP_MM, Path
 from contiplan.planners.base import TrackResult
-from contiplan.planners.registry import make_planner
+from contiplan.planners.registry import make_planner, planner_class
 from contiplan.scenarios import SIM3_PATHS
 
 DEMO_PATHS = ("Path1", "Path2", "Path3")
@@ -17,12 +18,9 @@ def run_demo(planner: str = "pahf", step_mm: float = DEFAULT_STEP_MM) -> dict[st
     results = {}
     for name in DEMO_PATHS:
         path = Path.from_pcc(robot, SIM3_PATHS[name], step_mm)
-        options = {}
-        if planner == "pahf":
-            from contiplan.learning import choose_iv
-
-            choice = choose_iv(robot, path)  # the shipped network's IV, else the default
-            options = choice.pahf_options
+        # the shipped network's IV where the planner takes it, else its default
+        choice = planner_iv(planner_class(planner), robot, path)
+        options = {} if choice is None else choice.pahf_options
         results[name] = make_planner(planner, robot, **options).track(path)
     return results
 

@@ -3,9 +3,10 @@
 :func:`fig8_runs` computes the runs (pure data); :func:`reproduce` draws them with
 :mod:`contiplan.viz` (per path a row of 3D views and a row of top views, one column per planner,
 and a column comparing their deviation per step) and writes the figure, a summary table and
-every run's result file. Every planner runs with its default options, except PAHF, which takes
-the IV the shipped network predicts (:func:`contiplan.experiments.fig7.predicted_iv`: the
-default IV where no model is shipped, and the label says so).
+every run's result file. Every planner runs with its default options, except those that declare
+``iv_model`` (PAHF), which take the IV the shipped network predicts
+(:func:`contiplan.experiments.fig7.predicted_iv`: the default IV where no model is shipped, and
+the label says so).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from contiplan.io import atomic_write_text, write_result
 from contiplan.kinematics.robot import BUILTIN_ROBOTS
 from contiplan.paths.path import DEFAULT_STEP_MM, Path
 from contiplan.planners.base import TrackResult
-from contiplan.planners.registry import make_planner, planner_names
+from contiplan.planners.registry import make_planner, planner_inputs, planner_names
 from contiplan.scenarios import PAPER_TABLE3, SIM3_PATHS
 
 FIG8_PATHS = ("Path1", "Path2", "Path3")
@@ -57,9 +58,9 @@ def fig8_runs(
     for path_name, name in iterator:
         path = resampled[path_name]
         extra = {}
-        if name == "pahf":
+        if planner_inputs(name).iv_model:
             label, iv, source = predicted_iv(robot, path)
-            planner = make_planner(name, robot, iv=iv)
+            planner = make_planner(name, robot, iv=iv, iv_source=source)
             extra = {"iv_source": source, "iv_label": label}
         else:
             planner = make_planner(name, robot)
@@ -70,10 +71,10 @@ def fig8_runs(
 
 
 def run_label(name: str, result: TrackResult) -> str:
-    """Column label: the planner name, PAHF with which IV it used."""
+    """Column label: the planner name, with which IV a planner that takes the network's used."""
     label = result.extra.get("iv_label")
-    if name == "pahf" and label:
-        return f"pahf ({'default IV' if label == DEFAULT_LABEL else 'predicted IV'})"
+    if label:
+        return f"{name} ({'default IV' if label == DEFAULT_LABEL else 'predicted IV'})"
     return name
 
 

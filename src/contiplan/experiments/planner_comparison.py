@@ -1,8 +1,9 @@
 """Every planner on the same paths, measured in one run: accuracy and single-step time.
 
 The shared computation of Tables 3 and 4 and of ``benchmarks/bench_planners.py``. Each planner
-runs with its default options, PAHF with the IV the shipped network predicts for the path
-(:func:`contiplan.learning.choose_iv`; the default IV where no model applies), through
+runs with its default options; a planner that declares ``iv_model`` (PAHF) gets the IV the
+shipped network predicts for the path (:func:`contiplan.learning.planner_iv`; the default IV
+where no model applies), through
 :func:`contiplan.planners.base.track`, which times every step after a warm-up and measures the
 deviations independently of the planner.
 """
@@ -14,8 +15,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from contiplan.kinematics.robot import BUILTIN_ROBOTS, Robot
+from contiplan.learning import planner_iv
 from contiplan.paths.path import DEFAULT_STEP_MM, Path
-from contiplan.planners.registry import make_planner, planner_names
+from contiplan.planners.registry import make_planner, planner_class, planner_names
 from contiplan.scenarios import PROTO2_PATHS, SIM3_PATHS
 
 TABLE_PATHS = ("Path1", "Path2", "Path3")
@@ -78,11 +80,12 @@ def compare_planners(
     rows: list[dict[str, Any]] = []
     for path_name, name in iterator:
         chosen = dict(options[name])
-        if name == "pahf" and "iv" not in chosen:
-            from contiplan.learning import choose_iv
-
-            # PAHF as the paper runs it: the network's IV for the path (else the default)
-            chosen.update(choose_iv(robot, paths[path_name]).pahf_options)
+        if "iv" not in chosen:
+            # as the planner declares: PAHF as the paper runs it, with the network's IV for the
+            # path (else the default)
+            choice = planner_iv(planner_class(name), robot, paths[path_name])
+            if choice is not None:
+                chosen.update(choice.pahf_options)
         planner = make_planner(name, robot, **chosen)
         result = planner.track(paths[path_name], progress=progress)
         timing = result.step_time_summary

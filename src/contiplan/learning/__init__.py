@@ -4,6 +4,6 @@ Run-time use needs numpy only (:func:`predict_iv`, :func:`choose_iv`); dataset g
 cluster needs the ``cluster`` extra and training the ``learn`` extra.
 """
 
-from contiplan.learning.predict import IVChoice, choose_iv, model_for, predict_iv
+from contiplan.learning.predict import IVChoice, choose_iv, model_for, planner_iv, predict_iv
 
-__all__ = ["IVChoice", "choose_iv", "model_for", "predict_iv"]
+__all__ = ["IVChoice", "choose_iv", "model_for", "planner_iv", "predict_iv"]

@@ -16,9 +16,11 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
+from contiplan.errors import PlannerError
 from contiplan.kinematics.robot import Robot
 from contiplan.paths.path import Path
-from contiplan.planners.pahf import DEFAULT_IV
+from contiplan.planners.base import Planner
+from contiplan.planners.pahf import DEFAULT_IV, check_iv
 
 MODEL_SUFFIX = ".ivmodel.npz"
 
@@ -132,6 +134,39 @@ def choose_iv(robot: Robot, path: Path, model: str | os.PathLike | None = None) 
         )
         return IVChoice(DEFAULT_IV, "default", f"{reason}; {default}")
     return IVChoice(iv, f"model:{name}")
+
+
+def planner_iv(
+    planner_class: type[Planner],
+    robot: Robot,
+    path: Path,
+    iv: object = None,
+    model: str | os.PathLike | None = None,
+) -> IVChoice | None:
+    """The IV a planner class gets on ``path``, as its ``inputs`` declare; None if it takes none.
+
+    A given ``iv`` wins; else an IV ``model`` file, or for a planner that declares ``iv_model``
+    the shipped model (:func:`choose_iv`, with its notice when it falls back to the default);
+    else :data:`~contiplan.planners.pahf.DEFAULT_IV`. Pass ``choice.pahf_options`` to the
+    planner.
+
+    Raises:
+        PlannerError: An IV or a model for a planner that takes no IV, both at once, or an
+            invalid IV (not three finite numbers, ``k_L < 0``).
+        ModelError: The model file is unreadable or made for another robot.
+    """
+    inputs = planner_class.inputs
+    if not inputs.iv:
+        if iv is not None or model is not None:
+            raise PlannerError(f"planner {planner_class.name!r} takes no IV")
+        return None
+    if iv is not None and model is not None:
+        raise PlannerError("give an IV or an IV model, not both")
+    if iv is not None:
+        return IVChoice(check_iv(iv), "given")
+    if model is not None or inputs.iv_model:
+        return choose_iv(robot, path, model)
+    return IVChoice(DEFAULT_IV, "default")
 
 
 def two_segment_params(pcc_params: object):

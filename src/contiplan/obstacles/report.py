@@ -84,10 +84,9 @@ def clearance_report(scene: Scene, planner: Any, configs: np.ndarray) -> dict[st
 
 
 def accepts_scene(planner_class: type) -> bool:
-    """Whether a planner class takes a ``scene`` option (and so acts on obstacles)."""
-    import inspect
-
-    return "scene" in inspect.signature(planner_class).parameters
+    """Whether a planner class takes a ``scene`` option (and so acts on obstacles), as it
+    declares in ``inputs`` (:class:`contiplan.planners.base.PlannerInputs`)."""
+    return bool(planner_class.inputs.scene)
 
 
 def clearance_summary(result: Any) -> str:

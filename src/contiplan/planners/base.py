@@ -49,10 +49,29 @@ class StepResult(NamedTuple):
         return describe_limits(self.limit_flags)
 
 
+class PlannerInputs(NamedTuple):
+    """What a planner class takes besides the robot and its own options (its declaration).
+
+    Callers (the command line, the experiments) read it instead of testing planner names.
+
+    Attributes:
+        iv: The constructor takes ``iv`` (PAHF's ``[k_L, theta_rot, theta_y]``) and
+            ``iv_source``, so an IV can be given, or predicted by an IV model.
+        iv_model: Without a given IV, a run on a known path takes the IV network's prediction
+            for it (:func:`contiplan.learning.planner_iv`); else the constructor's default IV.
+        scene: The constructor takes ``scene`` (obstacles) and acts on it.
+    """
+
+    iv: bool = False
+    iv_model: bool = False
+    scene: bool = False
+
+
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
-    Subclasses set ``name``, implement ``params`` and ``_step`` and may extend ``reset``.
+    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene), implement
+    ``params`` and ``_step`` and may extend ``reset``.
 
     Attributes:
         robot: The robot planned for.
@@ -60,6 +79,7 @@ class Planner(abc.ABC):
     """
 
     name: ClassVar[str]
+    inputs: ClassVar[PlannerInputs] = PlannerInputs()
     tip_tolerance_mm: float = 1e-6
 
     def __init__(self, robot: Robot) -> None:

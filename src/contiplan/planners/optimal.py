@@ -40,7 +40,7 @@ from contiplan.kinematics.curvature import (
 )
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
-from contiplan.planners.base import Planner, StepResult
+from contiplan.planners.base import Planner, PlannerInputs, StepResult
 from contiplan.planners.objective import (
     BEND_LEVER_MM,
     CHUNK_EDGES,
@@ -214,6 +214,7 @@ class Optimal(Planner):
     """
 
     name = "optimal"
+    inputs = PlannerInputs(scene=True)
     tip_tolerance_mm = 1e-6
 
     def __init__(

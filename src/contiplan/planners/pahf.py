@@ -21,7 +21,7 @@ from numba import njit
 from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.planners.base import JointStatePlanner, StepResult
+from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult
 from contiplan.planners.outcome import step_outcome
 from contiplan.planners.registry import register
 
@@ -104,9 +104,16 @@ def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
-    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``k_L >= 0``."""
+    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``k_L >= 0``.
+
+    ``k_L = 0`` is valid (the auxiliary point is the joint itself; the IV grid includes it).
+    """
     try:
-        values = tuple(float(v) for v in iv)  # type: ignore[union-attr]
+        items = list(iv)  # type: ignore[call-overload]
+        # float() would read a text character by character, and True as 1
+        if isinstance(iv, str | bytes) or any(isinstance(v, bool | str | bytes) for v in items):
+            raise TypeError
+        values = tuple(float(v) for v in items)
     except (TypeError, ValueError):
         raise PlannerError(
             f"IV must be three numbers k_L, theta_rot, theta_y; got {iv!r}"
@@ -137,6 +144,7 @@ class PAHF(JointStatePlanner):
     """
 
     name = "pahf"
+    inputs = PlannerInputs(iv=True, iv_model=True, scene=True)
 
     def __init__(
         self,
