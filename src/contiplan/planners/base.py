@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from contiplan.errors import ConfigurationError, PlannerError
 from contiplan.kinematics.pcc import forward_kinematics_kernel
@@ -70,16 +71,23 @@ class PlannerInputs(NamedTuple):
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
-    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene), implement
-    ``params`` and ``_step`` and may extend ``reset``.
+    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene, ``keeps_track``
+    when their step reads the whole track), implement ``params`` and ``_step`` and may extend
+    ``reset``.
 
     Attributes:
         robot: The robot planned for.
         tip_tolerance_mm: A step whose tip is farther than this from ``Q_k`` did not reach it.
+        keeps_track: Whether ``step`` keeps the path points in ``track_points_`` (for planners
+            whose step needs the track ``Gamma_k``; the others keep no memory that grows with
+            the run).
+        track_points_: The path points ``Q_1..Q_k`` since the reset (empty unless
+            ``keeps_track``).
     """
 
     name: ClassVar[str]
     inputs: ClassVar[PlannerInputs] = PlannerInputs()
+    keeps_track: ClassVar[bool] = False
     tip_tolerance_mm: float = 1e-6
 
     def __init__(self, robot: Robot) -> None:
@@ -106,11 +114,15 @@ class Planner(abc.ABC):
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
         point = np.asarray(target, dtype=float)
-        if point.shape != (3,) or not math.isfinite(point[0] + point[1] + point[2]):
+        if point.shape != (3,):
             raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        self.track_points_.append(point)
+        x, y, z = point.tolist()  # Python floats: cheaper to check than numpy scalars
+        if not math.isfinite(x + y + z):
+            raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
+        if self.keeps_track:
+            self.track_points_.append(point)
         result = self._step(point)
-        self.config_ = result.config
+        self.config_ = result[0]
         return result
 
     @abc.abstractmethod
@@ -128,34 +140,73 @@ class Planner(abc.ABC):
         return track(self, path, config, progress=progress, scene=scene)
 
 
+@njit(cache=True)
+def chain_views(values, points):
+    """Views of a :class:`JointStatePlanner`'s packed buffers, for ``n`` segments.
+
+    ``values`` (6n + p,) holds ``config`` (3n,), then ``length_min``, ``length_max``,
+    ``theta_max`` (n,) each, then ``p`` parameters of the planner's own; ``points``
+    (2n+2, 3) the joint points ``P_0..P_n`` then as many scratch points. Returns ``(config,
+    length_min, length_max, theta_max, parameters, joints, scratch)``. Leading slices cost
+    nothing in compiled code (a reshape would: about 0.15 us each).
+    """
+    n = points.shape[0] // 2 - 1
+    return (
+        values[: 3 * n],
+        values[3 * n : 4 * n],
+        values[4 * n : 5 * n],
+        values[5 * n : 6 * n],
+        values[6 * n :],
+        points[: n + 1],
+        points[n + 1 :],
+    )
+
+
 class JointStatePlanner(Planner):
     """A planner whose compiled kernels update the chain in place, one work array set a robot.
 
-    It keeps the limits as arrays and the chain state the kernels work on; ``reset`` puts the
-    configuration there and computes its joints and frames. Subclasses allocate their own further
-    work arrays before calling ``super().__init__``.
+    It keeps the limits and the chain state the kernels work on, packed in a few arrays with a
+    named view for each part (:func:`chain_views`): a kernel called from Python pays about 0.1 us
+    for every array it takes, so a streaming step's kernel takes the packed ones. ``reset`` puts
+    the configuration there and computes its joints and frames.
+
+    Args:
+        robot: The robot.
+        parameters: Size of the planner's own part of ``_chain_values`` (``_parameters``).
 
     Attributes:
+        _chain_values: ``config``, ``length_min``, ``length_max``, ``theta_max`` and the
+            planner's parameters, packed, (6n + parameters,).
+        _parameters: The planner's part of ``_chain_values`` (e.g. PAHF's auxiliary-point terms).
+        _chain_points: Joint points then scratch points, packed, (2n+2, 3), mm.
         _length_min, _length_max, _theta_max: The robot's limits (n,), mm and rad.
         _config: Working configuration (3n,), updated in place by the kernels.
         _joints: Joint points ``P_0..P_n`` of ``_config``, shape (n+1, 3), mm.
         _frames: Frames at the joint points, shape (n+1, 3, 3).
+        _scratch: Scratch points (n+1, 3), mm (PAHF's moved joints).
         _limits: Per-segment ``LIMIT_*`` bit masks (n,) of the last arc fit.
+        _no_limits: Read-only zero masks (n,), shared by the results of steps with no limit.
     """
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, parameters: int = 0) -> None:
         n = robot.n
-        self._length_min = robot.length_min
-        self._length_max = robot.length_max
-        self._theta_max = robot.theta_max
-        self._joints = np.empty((n + 1, 3))
-        self._frames = np.empty((n + 1, 3, 3))
+        self._chain_values = np.zeros(6 * n + parameters)
+        self._chain_points = np.zeros((2 * n + 2, 3))
+        self._frames = np.zeros((n + 1, 3, 3))
+        views = chain_views(self._chain_values, self._chain_points)
+        (self._config, self._length_min, self._length_max, self._theta_max, self._parameters,
+         self._joints, self._scratch) = views  # fmt: skip
+        self._length_min[:] = robot.length_min
+        self._length_max[:] = robot.length_max
+        self._theta_max[:] = robot.theta_max
         self._limits = np.zeros(n, dtype=np.int64)
+        self._no_limits = np.zeros(n, dtype=np.int64)
+        self._no_limits.flags.writeable = False
         super().__init__(robot)
 
     def reset(self, config: np.ndarray | None = None) -> None:
         super().reset(config)
-        self._config = self.config_.copy()
+        self._config[:] = self.config_
         forward_kinematics_kernel(self._config, self._joints, self._frames)
 
     @property

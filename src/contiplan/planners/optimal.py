@@ -214,6 +214,7 @@ class Optimal(Planner):
     """
 
     name = "optimal"
+    keeps_track = True  # the objective is the deviation from the whole track
     inputs = PlannerInputs(scene=True)
     tip_tolerance_mm = 1e-6
 

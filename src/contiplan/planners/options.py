@@ -97,6 +97,5 @@ def iterative_step_result(
     """The update of an iterative tip solver: its configuration, tip error and outcome; on a
     miss the limit flags are the bounds the answer sits on (zeros on a reached point)."""
     if tip_error_mm <= tolerance_mm:
-        return StepResult(planner._config.copy(), float(tip_error_mm), Outcome.OK,
-                          np.zeros(planner.robot.n, dtype=np.int64))  # fmt: skip
+        return StepResult(planner._config.copy(), tip_error_mm, Outcome.OK, planner._no_limits)
     return missed_step_result(planner, planner._config.copy(), tip_error_mm)

@@ -21,8 +21,8 @@ from numba import njit
 from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult
-from contiplan.planners.outcome import step_outcome
+from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult, chain_views
+from contiplan.planners.outcome import Outcome, step_outcome
 from contiplan.planners.registry import register
 
 # Used when no IV is given and no trained model is available: the grid IV with the lowest mean
@@ -31,16 +31,18 @@ DEFAULT_IV = (8.0, math.pi, 5 * math.pi / 8)
 
 _TINY = 1e-12
 
+_new_tuple = tuple.__new__
+_OK = Outcome.OK
+
 
 @njit(cache=True)
-def joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, targets):
+def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, sin_y, targets):
     """Fill ``targets`` (n+1, 3) with the moved joints ``P'_0..P'_n`` of one PAHF update.
 
-    ``joints`` (n+1, 3) and ``config`` (3n,) are the current state; ``target`` (3,) is ``Q_k``.
+    ``joints`` (n+1, 3) and ``config`` (3n,) are the current state; ``target`` (3,) is ``Q_k``;
+    the IV enters as ``k_L`` and the cosines and sines of ``theta_rot`` and ``theta_y``.
     """
     n = config.shape[0] // 3
-    cos_rot, sin_rot = np.cos(theta_rot), np.sin(theta_rot)
-    cos_y, sin_y = np.cos(theta_y), np.sin(theta_y)
     for k in range(3):
         targets[n, k] = target[k]
         targets[0, k] = joints[0, k]
@@ -93,7 +95,16 @@ def joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, target
 def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
                      length_min, length_max, theta_max, targets, limits):  # fmt: skip
     """One PAHF update in place on ``joints``, ``frames`` and ``config``; returns the tip error."""
-    joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, targets)
+    joint_targets_kernel(joints, config, target, k_l, np.cos(theta_rot), np.sin(theta_rot),
+                         np.cos(theta_y), np.sin(theta_y), targets)  # fmt: skip
+    return fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
+                                frames, limits, target)  # fmt: skip
+
+
+@njit(cache=True)
+def fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
+                         limits, target):  # fmt: skip
+    """The arc fit of a PAHF update (:func:`fit_configuration_kernel`); returns the tip error."""
     fit_configuration_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                              limits)  # fmt: skip
     n = config.shape[0] // 3
@@ -101,6 +112,27 @@ def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
     ey = joints[n, 1] - target[1]
     ez = joints[n, 2] - target[2]
     return np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float, float, float]:
+    """``(k_L, cos theta_rot, sin theta_rot, cos theta_y, sin theta_y)`` of an IV."""
+    k_l, theta_rot, theta_y = iv
+    return k_l, math.cos(theta_rot), math.sin(theta_rot), math.cos(theta_y), math.sin(theta_y)
+
+
+@njit(cache=True)
+def pahf_packed_step_kernel(values, points, frames, limits, target):
+    """:func:`pahf_step_kernel` on a PAHF planner's packed buffers (:func:`chain_views`), its
+    parameters the :func:`auxiliary_terms` of its IV (computed once, not every step).
+
+    A call from Python unboxes five arrays, not nine (each costs about 0.1 us). ``limits`` (n,)
+    receives the arc fit's ``LIMIT_*`` masks; returns the tip error, mm.
+    """
+    config, length_min, length_max, theta_max, terms, joints, targets = chain_views(values, points)
+    joint_targets_kernel(joints, config, target, terms[0], terms[1], terms[2], terms[3],
+                         terms[4], targets)  # fmt: skip
+    return fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
+                                frames, limits, target)  # fmt: skip
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
@@ -155,7 +187,7 @@ class PAHF(JointStatePlanner):
         max_adjust_iterations: int = 50,
         iv_source: str | None = None,
     ) -> None:
-        self.iv = check_iv(iv)
+        self._iv = check_iv(iv)
         self.iv_source = iv_source or ("given" if iv is not DEFAULT_IV else "default")
         self.scene = None
         self._adjuster = None
@@ -164,8 +196,13 @@ class PAHF(JointStatePlanner):
 
             self._adjuster = PostureAdjuster(robot, scene, control_points, max_adjust_iterations)
             self.scene = self._adjuster.scene
-        self._targets = np.empty((robot.n + 1, 3))
-        super().__init__(robot)
+        super().__init__(robot, parameters=5)
+        self._parameters[:] = auxiliary_terms(self.iv)
+
+    @property
+    def iv(self) -> tuple[float, float, float]:
+        """``[k_L, theta_rot, theta_y]``, fixed at construction (the kernel keeps its terms)."""
+        return self._iv
 
     @property
     def params(self) -> dict[str, Any]:
@@ -185,15 +222,15 @@ class PAHF(JointStatePlanner):
         return [] if self._adjuster is None else list(self._adjuster.iterations_)
 
     def _step(self, target: np.ndarray) -> StepResult:
-        k_l, theta_rot, theta_y = self.iv
-        tip_error = pahf_step_kernel(
-            self._joints, self._frames, self._config, target, k_l, theta_rot, theta_y,
-            self._length_min, self._length_max, self._theta_max, self._targets, self._limits,
-        )  # fmt: skip
+        limits = self._limits
+        tip_error = pahf_packed_step_kernel(
+            self._chain_values, self._chain_points, self._frames, limits, target
+        )
         if self._adjuster is not None and self._adjuster.adjust(
             self._joints, self._frames, self._config
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
-        flags = self._limits.copy()
-        outcome = step_outcome(tip_error, self.tip_tolerance_mm, flags)
-        return StepResult(self._config.copy(), tip_error, outcome, flags)
+        flags = limits.copy()
+        outcome = _OK if tip_error <= self.tip_tolerance_mm else step_outcome(tip_error, 0.0, flags)
+        # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
+        return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags))

@@ -198,6 +198,7 @@ class PSO(Planner):
     """
 
     name = "pso"
+    keeps_track = True  # the objective is the deviation from the whole track
     tip_tolerance_mm = 1e-6
 
     def __init__(
