@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from contiplan.errors import ConfigurationError
 from contiplan.kinematics.robot import BUILTIN_ROBOTS
 from contiplan.paths.path import Path
 from contiplan.planners.registry import make_planner, planner_names
@@ -68,3 +69,30 @@ def test_streaming_equals_batch(run):
     for point in path.points:
         streamed.append(np.array(planner.step(point).config, dtype=float))
     np.testing.assert_allclose(np.array(streamed), result.configs, rtol=0, atol=1e-9)
+
+
+BAD_TARGETS = {
+    "nan": [0.0, float("nan"), 100.0],
+    "inf": [0.0, 0.0, float("inf")],
+    "two numbers": [0.0, 100.0],
+    "column": [[0.0], [0.0], [100.0]],
+    "row": [[0.0, 0.0, 100.0]],
+    "matrix": np.zeros((3, 3)),
+    "scalar": 100.0,
+    "text": "0,0,100",
+    "words": ["a", "b", "c"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TARGETS))
+def test_bad_targets_are_refused_and_change_nothing(run, case):
+    """A target that is not three finite numbers raises ConfigurationError before the step, so
+    the planner's state (its configuration, and the next step) is as before."""
+    planner, path, result = run
+    planner.reset()
+    planner.step(path.points[0])
+    before = planner.config_.copy()
+    with pytest.raises(ConfigurationError, match="three finite numbers"):
+        planner.step(BAD_TARGETS[case])
+    np.testing.assert_array_equal(planner.config_, before)
+    np.testing.assert_allclose(planner.step(path.points[1]).config, result.configs[2], atol=1e-9)

@@ -120,6 +120,10 @@ def test_step_results_carry_code_and_flags_when_a_limit_holds_the_tip():
     assert last.outcome is Outcome.LIMIT and last.tip_error_mm == pytest.approx(2.0, abs=1e-9)
     np.testing.assert_array_equal(last.limit_flags, [LIMIT_LENGTH_MAX, LIMIT_LENGTH_MAX])
     assert last.limit_flags.dtype == np.int64
+    # each result keeps its own flags: later steps (back in reach) change none of them
+    planner.step(np.array([0.0, 0.0, 110.0]))
+    np.testing.assert_array_equal(last.limit_flags, [LIMIT_LENGTH_MAX, LIMIT_LENGTH_MAX])
+    assert all(not r.limit_flags.any() for r in outcomes[:10])
 
 
 def test_result_file_has_stop_beside_status(tmp_path, sim3):

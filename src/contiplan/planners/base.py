@@ -26,6 +26,8 @@ from contiplan.planners.outcome import Outcome, Stop, describe_limits, segment_l
 
 RESULT_FORMAT = "contiplan.track/1"
 
+_FLOAT = np.dtype(np.float64)  # converting dtype=float on every step costs 30-50 ns
+
 
 class StepResult(NamedTuple):
     """Outcome of one planner update.
@@ -113,11 +115,15 @@ class Planner(abc.ABC):
 
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
-        point = np.asarray(target, dtype=float)
-        if point.shape != (3,):
-            raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        x, y, z = point.tolist()  # Python floats: cheaper to check than numpy scalars
-        if not math.isfinite(x + y + z):
+        try:
+            point = np.asarray(target, _FLOAT)
+            # Python floats are cheaper to check than numpy scalars; any shape but (3,) fails
+            # here too (unpacking, or adding lists and checking a list).
+            x, y, z = point.tolist()
+            finite = math.isfinite(x + y + z)
+        except (TypeError, ValueError):
+            finite = False
+        if not finite:
             raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
         if self.keeps_track:
             self.track_points_.append(point)

@@ -114,6 +114,9 @@ def fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joi
     return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
+AUXILIARY_TERMS = 5
+
+
 def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float, float, float]:
     """``(k_L, cos theta_rot, sin theta_rot, cos theta_y, sin theta_y)`` of an IV."""
     k_l, theta_rot, theta_y = iv
@@ -121,18 +124,23 @@ def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float
 
 
 @njit(cache=True)
-def pahf_packed_step_kernel(values, points, frames, limits, target):
-    """:func:`pahf_step_kernel` on a PAHF planner's packed buffers (:func:`chain_views`), its
-    parameters the :func:`auxiliary_terms` of its IV (computed once, not every step).
+def pahf_packed_step_kernel(values, points, frames, target):
+    """:func:`pahf_step_kernel` on a PAHF planner's packed buffers (:func:`chain_views`).
 
-    A call from Python unboxes five arrays, not nine (each costs about 0.1 us). ``limits`` (n,)
-    receives the arc fit's ``LIMIT_*`` masks; returns the tip error, mm.
+    Its parameters are the :func:`auxiliary_terms` of the IV (5, computed once, not every step)
+    and then the arc fit's ``LIMIT_*`` masks (n, as floats: one array fewer to pass). A call
+    from Python unboxes four arrays, not nine (each costs about 0.1 us). Returns the tip error
+    (mm) and whether any limit was hit (a step without one need not copy the masks).
     """
-    config, length_min, length_max, theta_max, terms, joints, targets = chain_views(values, points)
+    config, length_min, length_max, theta_max, parameters, joints, targets = chain_views(
+        values, points
+    )
+    terms, limits = parameters[:AUXILIARY_TERMS], parameters[AUXILIARY_TERMS:]
     joint_targets_kernel(joints, config, target, terms[0], terms[1], terms[2], terms[3],
                          terms[4], targets)  # fmt: skip
-    return fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
-                                frames, limits, target)  # fmt: skip
+    tip_error = fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
+                                     frames, limits, target)  # fmt: skip
+    return tip_error, limits.any()
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
@@ -196,8 +204,9 @@ class PAHF(JointStatePlanner):
 
             self._adjuster = PostureAdjuster(robot, scene, control_points, max_adjust_iterations)
             self.scene = self._adjuster.scene
-        super().__init__(robot, parameters=5)
-        self._parameters[:] = auxiliary_terms(self.iv)
+        super().__init__(robot, parameters=AUXILIARY_TERMS + robot.n)
+        self._parameters[:AUXILIARY_TERMS] = auxiliary_terms(self.iv)
+        self._limit_codes = self._parameters[AUXILIARY_TERMS:]
 
     @property
     def iv(self) -> tuple[float, float, float]:
@@ -222,15 +231,14 @@ class PAHF(JointStatePlanner):
         return [] if self._adjuster is None else list(self._adjuster.iterations_)
 
     def _step(self, target: np.ndarray) -> StepResult:
-        limits = self._limits
-        tip_error = pahf_packed_step_kernel(
-            self._chain_values, self._chain_points, self._frames, limits, target
+        tip_error, limited = pahf_packed_step_kernel(
+            self._chain_values, self._chain_points, self._frames, target
         )
         if self._adjuster is not None and self._adjuster.adjust(
             self._joints, self._frames, self._config
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
-        flags = limits.copy()
+        flags = self._limit_codes.astype(np.int64) if limited else self._no_limits
         outcome = _OK if tip_error <= self.tip_tolerance_mm else step_outcome(tip_error, 0.0, flags)
         # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
         return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags))
