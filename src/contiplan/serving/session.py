@@ -34,7 +34,7 @@ from contiplan.paths.path import DEFAULT_STEP_MM, check_step, resample_polyline
 from contiplan.planners.base import Planner, TrackResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
-from contiplan.planners.registry import make_planner, planner_class
+from contiplan.planners.registry import make_planner, planner_inputs
 from contiplan.serving._adapters import actuator_map, setpoint_generator, step_outcome
 
 DEFAULT_PLANNER = "pahf-refine"
@@ -162,11 +162,8 @@ class Session:
             self.planner = planner
         else:
             options = dict(params or {})
-            if scene is not None:
-                from contiplan.obstacles.report import accepts_scene
-
-                if accepts_scene(planner_class(planner)):
-                    options["scene"] = scene
+            if scene is not None and planner_inputs(planner).scene:
+                options["scene"] = scene
             self.planner = make_planner(planner, self.robot, **options)
         self.step_mm = check_step(step_mm)
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
