@@ -56,4 +56,6 @@ def setpoint_generator(actuators: Any, cycle_s: float, target_period_s: float | 
         return None
     from contiplan.timing.online import OnlineSetpoints
 
-    return OnlineSetpoints(limits, cycle_s=cycle_s, target_period_s=target_period_s)
+    return OnlineSetpoints(
+        limits, cycle_s=cycle_s, target_period_s=target_period_s, names=actuators.names
+    )
