@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path as FilePath
 
 from contiplan import __version__
 from contiplan.errors import ContiplanError, InvalidInputError, PlannerError, one_line
@@ -43,13 +45,16 @@ def _parse_numbers(text: str, count: int, what: str) -> list[float]:
 
 
 def _parse_param(text: str) -> tuple[str, object]:
-    """``KEY=VALUE`` with VALUE an int, a float, true/false or a word."""
+    """``KEY=VALUE`` with VALUE an int, a float, true/false, comma-separated numbers or a word."""
     if not isinstance(text, str):  # argparse turns a value of "--" into a list
         raise InvalidInputError("--param must be KEY=VALUE")
     key, sep, value = text.partition("=")
     if not sep or not key.strip().isidentifier():
         raise InvalidInputError(f"--param must be KEY=VALUE, got {text!r}")
     value = value.strip()
+    if "," in value:
+        fields = value.split(",")
+        return key.strip(), _parse_numbers(value, len(fields), f"--param {key.strip()}")
     for convert in (int, float):
         try:
             number = convert(value)
@@ -66,37 +71,33 @@ def _parse_param(text: str) -> tuple[str, object]:
 def _cmd_track(args: argparse.Namespace) -> int:
     from contiplan.io import write_result
     from contiplan.kinematics.robot import load_robot
+    from contiplan.learning import planner_iv
     from contiplan.paths.path import load_path
     from contiplan.planners.registry import make_planner, planner_class
 
     check_output_file(args.out, "result file")
     robot = load_robot(args.robot)
-    planner_class(args.planner)  # unknown names fail before any work
+    cls = planner_class(args.planner)  # unknown names fail before any work
     params: dict[str, object] = dict(_parse_param(text) for text in args.param)
-    if "iv" in params:
-        raise PlannerError("give the IV with --iv kL,theta_rot,theta_y, not --param iv=...")
-    if args.iv is not None:
-        if args.planner != "pahf":
-            raise PlannerError(f"--iv applies to the pahf planner only, not {args.planner!r}")
-        params["iv"] = _parse_numbers(args.iv, 3, "--iv")
+    iv = None if args.iv is None else _parse_numbers(args.iv, 3, "--iv")
+    if "iv" in params and cls.inputs.iv:
+        if iv is not None:
+            raise PlannerError("give --iv or --param iv=..., not both")
+        iv = params.pop("iv")
     path = load_path(args.path, robot, args.step)
-    if args.iv_model is not None and (args.planner != "pahf" or args.iv is not None):
-        raise PlannerError("--iv-model applies to the pahf planner without --iv")
-    if args.planner == "pahf" and args.iv is None:
-        from contiplan.learning import choose_iv
-
-        # the network's IV for a PCC path (shipped model or --iv-model), else the default
-        choice = choose_iv(robot, path, args.iv_model)
+    # a given IV, else the network's for a PCC path (if the planner asks), else the default
+    choice = planner_iv(cls, robot, path, iv, args.iv_model)
+    if choice is not None:
         params.update(choice.pahf_options)
         if choice.notice:
             print(f"contiplan: note: {choice.notice}", file=sys.stderr)
     scene = None
     if args.obstacles is not None:
         from contiplan.obstacles.loading import load_scene
-        from contiplan.obstacles.report import accepts_scene, clearance_summary
+        from contiplan.obstacles.report import clearance_summary
 
         scene = load_scene(args.obstacles)
-        if accepts_scene(planner_class(args.planner)):
+        if cls.inputs.scene:
             params["scene"] = scene  # pahf adjusts its posture, optimal keeps clear
     planner = make_planner(args.planner, robot, **params)
     result = planner.track(path, progress=sys.stderr.isatty(), scene=scene)
@@ -247,15 +248,86 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view_live(args: argparse.Namespace) -> int:
+    from contiplan.serving.session import Session
+    from contiplan.viz.live import LiveViewer
+
+    session = Session(**_session_options(args))
+    viewer = LiveViewer(session, rate_hz=args.rate, record_path=args.out).start(port=args.port)
+    print(
+        f"live {session.planner.name} on {session.robot.name} at {viewer.url}; Record writes "
+        f"{args.out} (Ctrl-C to stop)",
+        flush=True,
+    )
+    viewer.wait()
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from contiplan.viz.run import load_run
     from contiplan.viz.viewer import serve
 
+    live_only = [f"--{n}" for n in ("robot", "obstacles") if getattr(args, n) is not None]
+    if args.live:
+        if args.results:
+            raise InvalidInputError("view --live takes no result files")
+        if args.robot is None:
+            raise InvalidInputError("view --live needs --robot")
+        return _cmd_view_live(args)
+    if not args.results:
+        raise InvalidInputError("view needs result file(s), or --live --robot R")
+    if live_only or args.param:
+        raise InvalidInputError(f"{', '.join(live_only or ['--param'])} applies to view --live")
     runs = [load_run(path) for path in args.results]
     viewer = serve(runs, port=args.port)
     print(f"viewer of {len(runs)} run(s) at {viewer.url} (Ctrl-C to stop)", flush=True)
     viewer.wait()
     return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from contiplan.serving.server import CurveKeys, Server
+
+    curve = None
+    if args.curve_secret is not None or args.curve_clients is not None:
+        if args.curve_secret is None or args.curve_clients is None:
+            raise InvalidInputError("CURVE needs both --curve-secret and --curve-clients")
+        curve = CurveKeys(FilePath(args.curve_secret), FilePath(args.curve_clients))
+    server = Server(
+        **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
+        allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
+        target_period_s=args.target_period,
+    )  # fmt: skip
+
+    def announce(endpoint: str) -> None:
+        print(f"serving {args.planner} on {endpoint} (SIGTERM or Ctrl-C to stop)", flush=True)
+
+    server.serve_until_signalled(announce)
+    return 0
+
+
+def _session_arguments(parser: argparse.ArgumentParser, note: str, robot_required: bool) -> None:
+    """The options of a steering session (serve, view --live)."""
+    parser.add_argument("--robot", required=robot_required, help=f"{note}sim3, proto2 or a TOML")
+    parser.add_argument("--planner", default="pahf-refine", help=f"{note}planner (pahf-refine)")
+    parser.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help=f"{note}planner option (repeatable)",
+    )  # fmt: skip
+    parser.add_argument("--obstacles", help=f"{note}scene TOML file")
+    parser.add_argument("--step", type=float, default=2.0, help=f"{note}path step in mm (2)")
+
+
+def _session_options(args: argparse.Namespace) -> dict[str, object]:
+    """Session keyword arguments (robot, planner, scene, params, step_mm) from the options."""
+    scene = None
+    if args.obstacles is not None:
+        from contiplan.obstacles.loading import load_scene
+
+        scene = load_scene(args.obstacles)
+    params = dict(_parse_param(text) for text in args.param)
+    return {"robot": args.robot, "planner": args.planner, "scene": scene, "params": params,
+            "step_mm": args.step}  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -272,8 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--path", required=True, help="pcc:L1,..,Ln,phi1,..,phin,theta1,..,thetan or a CSV file"
     )
     track.add_argument("--planner", required=True, help=f"one of {', '.join(planner_names())}")
-    track.add_argument("--iv", help="pahf auxiliary-point parameters kL,theta_rot,theta_y")
-    track.add_argument("--iv-model", help="pahf: IV model file to use instead of the shipped one")
+    track.add_argument("--iv", help="PAHF's auxiliary-point parameters kL,theta_rot,theta_y")
+    track.add_argument("--iv-model", help="IV model file to predict the IV (planners taking one)")
     track.add_argument(
         "--param", action="append", default=[], metavar="KEY=VALUE",
         help="planner option, e.g. particles=50 or tolerance_mm=1e-4 (repeatable)",
@@ -349,9 +421,30 @@ def build_parser() -> argparse.ArgumentParser:
     animate.set_defaults(func=_cmd_animate)
 
     view = commands.add_parser("view", help="interactive 3D viewer in the browser (localhost)")
-    view.add_argument("results", nargs="+", help="result JSON file(s), shown side by side")
+    view.add_argument("results", nargs="*", help="result JSON file(s), shown side by side")
     view.add_argument("--port", type=int, default=8080, help="port on 127.0.0.1 (default 8080)")
+    view.add_argument("--live", action="store_true", help="steer a robot: drag the target")
+    _session_arguments(view, "--live: ", robot_required=False)
+    view.add_argument("--rate", type=float, default=20.0, help="--live: path points a second")
+    view.add_argument("--out", default="live-run.json", help="--live: file Record writes")
     view.set_defaults(func=_cmd_view)
+
+    serve = commands.add_parser(
+        "serve", help="steer a robot over ZeroMQ: a session a client (docs/serving.md)"
+    )
+    _session_arguments(serve, "", robot_required=True)
+    serve.add_argument("--bind", default="tcp://127.0.0.1:5555", help="ZeroMQ endpoint")
+    serve.add_argument(
+        "--idle-timeout", type=float, default=60.0, help="free a silent client's session (s)"
+    )
+    serve.add_argument(
+        "--allow-remote", action="store_true", help="allow a non-loopback --bind (CURVE only)"
+    )
+    serve.add_argument("--curve-secret", help="the server's .key_secret file (zmq.auth)")
+    serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
+    serve.add_argument("--cycle", type=float, default=0.001, help="set-point cycle in s (0.001)")
+    serve.add_argument("--target-period", type=float, help="s between a client's steps")
+    serve.set_defaults(func=_cmd_serve)
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper")
     reproduce.add_argument("name", help="table2, table3, table4, fig7, fig8 or fig9")
@@ -372,6 +465,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("contiplan: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        # Not bad input but a bug: say so in one line (CONTIPLAN_TRACEBACK=1 shows where).
+        if os.environ.get("CONTIPLAN_TRACEBACK"):
+            raise
+        print(
+            f"contiplan: internal error (a bug; please report it with this line): "
+            f"{type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from typing import Any
 
 from contiplan.errors import FileFormatError
 from contiplan.planners.base import RESULT_FORMAT, TrackResult
+from contiplan.planners.outcome import Stop
 from contiplan.safe_io import (  # noqa: F401  (re-exported: the file rules live there)
     atomic_write_bytes,
     atomic_write_text,
@@ -45,12 +46,23 @@ def write_result(path: str | os.PathLike, result: TrackResult) -> None:
     write_json(path, result.to_dict())
 
 
+def result_stop(data: dict[str, Any], source: str = "result") -> Stop | None:
+    """The ``stop`` of a result object: None when the run completed or the file has no ``stop``
+    (files written before it existed); FileFormatError when it is malformed."""
+    try:
+        return Stop.from_dict(data.get("stop"))
+    except FileFormatError as exc:
+        raise FileFormatError(f"result file {source}: {exc}") from None
+
+
 def read_result(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a ``contiplan.track/1`` file; raises FileFormatError for anything else."""
+    """Read a ``contiplan.track/1`` file; raises FileFormatError for anything else (including a
+    malformed ``stop`` object; a file without one, as older versions wrote, is accepted)."""
     data = parse_json(read_input_text(path, "result file"), f"result file {path}")
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT:
         found = data.get("format") if isinstance(data, dict) else None
         raise FileFormatError(
             f"result file {path} is not a {RESULT_FORMAT} file (format: {found!r})"
         )
+    result_stop(data, str(path))
     return data

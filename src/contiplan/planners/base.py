@@ -15,15 +15,18 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from contiplan.errors import ConfigurationError, PlannerError
-from contiplan.kinematics.arcfit import limit_names
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot, check_config, wrap_angle
 from contiplan.metrics import deviations, timing_summary, tip_errors
 from contiplan.paths.path import Path
+from contiplan.planners.outcome import Outcome, Stop, describe_limits, segment_limits
 
 RESULT_FORMAT = "contiplan.track/1"
+
+_FLOAT = np.dtype(np.float64)  # converting dtype=float on every step costs 30-50 ns
 
 
 class StepResult(NamedTuple):
@@ -32,34 +35,61 @@ class StepResult(NamedTuple):
     Attributes:
         config: The new configuration ``[L.., phi.., theta..]``, shape (3n,).
         tip_error_mm: ``|P_n - Q_k|`` as the planner computed it, mm.
-        limit: Empty when no limit was hit; else which limit bound the answer.
+        outcome: :attr:`Outcome.OK` when the tip is within the planner's ``tip_tolerance_mm``
+            of ``Q_k``; else :attr:`Outcome.LIMIT` or :attr:`Outcome.NOT_CONVERGED`.
+        limit_flags: Per-segment ``LIMIT_*`` bit masks (n,) int64 of the limits the answer
+            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none.
     """
 
     config: np.ndarray
     tip_error_mm: float
-    limit: str
+    outcome: Outcome
+    limit_flags: np.ndarray
+
+    @property
+    def limit(self) -> str:
+        """Prose for people: which limits the answer sits on (empty when none)."""
+        return describe_limits(self.limit_flags)
 
 
-def describe_limits(limit_flags: np.ndarray) -> str:
-    """Human-readable list of clamped limits from per-segment ``LIMIT_*`` bit masks (n,)."""
-    return ", ".join(
-        f"segment {i + 1} at {' and '.join(limit_names(int(flags)))}"
-        for i, flags in enumerate(limit_flags)
-        if flags
-    )
+class PlannerInputs(NamedTuple):
+    """What a planner class takes besides the robot and its own options (its declaration).
+
+    Callers (the command line, the experiments) read it instead of testing planner names.
+
+    Attributes:
+        iv: The constructor takes ``iv`` (PAHF's ``[k_L, theta_rot, theta_y]``) and
+            ``iv_source``, so an IV can be given, or predicted by an IV model.
+        iv_model: Without a given IV, a run on a known path takes the IV network's prediction
+            for it (:func:`contiplan.learning.planner_iv`); else the constructor's default IV.
+        scene: The constructor takes ``scene`` (obstacles) and acts on it.
+    """
+
+    iv: bool = False
+    iv_model: bool = False
+    scene: bool = False
 
 
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
-    Subclasses set ``name``, implement ``params`` and ``_step`` and may extend ``reset``.
+    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene, ``keeps_track``
+    when their step reads the whole track), implement ``params`` and ``_step`` and may extend
+    ``reset``.
 
     Attributes:
         robot: The robot planned for.
         tip_tolerance_mm: A step whose tip is farther than this from ``Q_k`` did not reach it.
+        keeps_track: Whether ``step`` keeps the path points in ``track_points_`` (for planners
+            whose step needs the track ``Gamma_k``; the others keep no memory that grows with
+            the run).
+        track_points_: The path points ``Q_1..Q_k`` since the reset (empty unless
+            ``keeps_track``).
     """
 
     name: ClassVar[str]
+    inputs: ClassVar[PlannerInputs] = PlannerInputs()
+    keeps_track: ClassVar[bool] = False
     tip_tolerance_mm: float = 1e-6
 
     def __init__(self, robot: Robot) -> None:
@@ -85,12 +115,20 @@ class Planner(abc.ABC):
 
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
-        point = np.asarray(target, dtype=float)
-        if point.shape != (3,) or not math.isfinite(point[0] + point[1] + point[2]):
+        try:
+            point = np.asarray(target, _FLOAT)
+            # Python floats are cheaper to check than numpy scalars; any shape but (3,) fails
+            # here too (unpacking, or adding lists and checking a list).
+            x, y, z = point.tolist()
+            finite = math.isfinite(x + y + z)
+        except (TypeError, ValueError):
+            finite = False
+        if not finite:
             raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        self.track_points_.append(point)
+        if self.keeps_track:
+            self.track_points_.append(point)
         result = self._step(point)
-        self.config_ = result.config
+        self.config_ = result[0]
         return result
 
     @abc.abstractmethod
@@ -108,34 +146,73 @@ class Planner(abc.ABC):
         return track(self, path, config, progress=progress, scene=scene)
 
 
+@njit(cache=True)
+def chain_views(values, points):
+    """Views of a :class:`JointStatePlanner`'s packed buffers, for ``n`` segments.
+
+    ``values`` (6n + p,) holds ``config`` (3n,), then ``length_min``, ``length_max``,
+    ``theta_max`` (n,) each, then ``p`` parameters of the planner's own; ``points``
+    (2n+2, 3) the joint points ``P_0..P_n`` then as many scratch points. Returns ``(config,
+    length_min, length_max, theta_max, parameters, joints, scratch)``. Leading slices cost
+    nothing in compiled code (a reshape would: about 0.15 us each).
+    """
+    n = points.shape[0] // 2 - 1
+    return (
+        values[: 3 * n],
+        values[3 * n : 4 * n],
+        values[4 * n : 5 * n],
+        values[5 * n : 6 * n],
+        values[6 * n :],
+        points[: n + 1],
+        points[n + 1 :],
+    )
+
+
 class JointStatePlanner(Planner):
     """A planner whose compiled kernels update the chain in place, one work array set a robot.
 
-    It keeps the limits as arrays and the chain state the kernels work on; ``reset`` puts the
-    configuration there and computes its joints and frames. Subclasses allocate their own further
-    work arrays before calling ``super().__init__``.
+    It keeps the limits and the chain state the kernels work on, packed in a few arrays with a
+    named view for each part (:func:`chain_views`): a kernel called from Python pays about 0.1 us
+    for every array it takes, so a streaming step's kernel takes the packed ones. ``reset`` puts
+    the configuration there and computes its joints and frames.
+
+    Args:
+        robot: The robot.
+        parameters: Size of the planner's own part of ``_chain_values`` (``_parameters``).
 
     Attributes:
+        _chain_values: ``config``, ``length_min``, ``length_max``, ``theta_max`` and the
+            planner's parameters, packed, (6n + parameters,).
+        _parameters: The planner's part of ``_chain_values`` (e.g. PAHF's auxiliary-point terms).
+        _chain_points: Joint points then scratch points, packed, (2n+2, 3), mm.
         _length_min, _length_max, _theta_max: The robot's limits (n,), mm and rad.
         _config: Working configuration (3n,), updated in place by the kernels.
         _joints: Joint points ``P_0..P_n`` of ``_config``, shape (n+1, 3), mm.
         _frames: Frames at the joint points, shape (n+1, 3, 3).
+        _scratch: Scratch points (n+1, 3), mm (PAHF's moved joints).
         _limits: Per-segment ``LIMIT_*`` bit masks (n,) of the last arc fit.
+        _no_limits: Read-only zero masks (n,), shared by the results of steps with no limit.
     """
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, parameters: int = 0) -> None:
         n = robot.n
-        self._length_min = robot.length_min
-        self._length_max = robot.length_max
-        self._theta_max = robot.theta_max
-        self._joints = np.empty((n + 1, 3))
-        self._frames = np.empty((n + 1, 3, 3))
+        self._chain_values = np.zeros(6 * n + parameters)
+        self._chain_points = np.zeros((2 * n + 2, 3))
+        self._frames = np.zeros((n + 1, 3, 3))
+        views = chain_views(self._chain_values, self._chain_points)
+        (self._config, self._length_min, self._length_max, self._theta_max, self._parameters,
+         self._joints, self._scratch) = views  # fmt: skip
+        self._length_min[:] = robot.length_min
+        self._length_max[:] = robot.length_max
+        self._theta_max[:] = robot.theta_max
         self._limits = np.zeros(n, dtype=np.int64)
+        self._no_limits = np.zeros(n, dtype=np.int64)
+        self._no_limits.flags.writeable = False
         super().__init__(robot)
 
     def reset(self, config: np.ndarray | None = None) -> None:
         super().reset(config)
-        self._config = self.config_.copy()
+        self._config[:] = self.config_
         forward_kinematics_kernel(self._config, self._joints, self._frames)
 
     @property
@@ -158,7 +235,8 @@ class TrackResult:
         tip_error_mm: ``|P_n - Q_k|`` per step, shape (k,), mm.
         deviation_mm: ``d_k`` per step, shape (k,), mm.
         step_time_s: Wall time of each planner update, shape (k,), s.
-        status: ``"ok"``, or why the run stopped early.
+        status: ``"ok"``, or why the run stopped early (prose for people).
+        stop: Where and why the run stopped early, as data; None when it completed.
         extra: Further JSON-ready fields (e.g. clearance) written at the top level.
     """
 
@@ -172,7 +250,13 @@ class TrackResult:
     deviation_mm: np.ndarray
     step_time_s: np.ndarray
     status: str = "ok"
+    stop: Stop | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def outcome(self) -> Outcome:
+        """:attr:`Outcome.OK` when the run completed, else the stop's reason."""
+        return Outcome.OK if self.stop is None else self.stop.reason
 
     @property
     def error_mm(self) -> float:
@@ -187,7 +271,7 @@ class TrackResult:
     @property
     def completed(self) -> bool:
         """Whether the tip reached every path point."""
-        return self.status == "ok"
+        return self.stop is None
 
     @property
     def step_time_summary(self) -> dict[str, float]:
@@ -212,6 +296,7 @@ class TrackResult:
             "mean_deviation_mm": self.mean_deviation_mm,
             "step_time_s": self.step_time_summary,
             "status": self.status,
+            "stop": None if self.stop is None else self.stop.to_dict(),
         }
         data.update(self.extra)
         return data
@@ -227,8 +312,9 @@ def track(
     """Run ``planner`` along ``path`` from ``config`` (default the initial configuration).
 
     One warm-up step (then a reset) keeps JIT compilation out of the timings. The run stops at
-    the first step whose tip misses its point by more than the planner's tolerance; the status
-    says where and why. Deviations and tip errors are measured here, not taken from the planner.
+    the first step whose outcome is not :attr:`Outcome.OK` (its tip misses the point by more than
+    the planner's tolerance); ``stop`` says where and why, ``status`` in prose. Deviations and
+    tip errors are measured here, not taken from the planner.
 
     Args:
         planner: The planner (its state is reset).
@@ -256,6 +342,7 @@ def track(
     configs = [planner.config_.copy()]
     times = []
     status = "ok"
+    stop = None
     points = path.points
     iterator = range(len(points))
     if progress:
@@ -266,12 +353,14 @@ def track(
     for k in iterator:
         if blocked is not None and k == blocked[0]:
             status = blocked[1]
+            stop = Stop(k + 1, Outcome.BLOCKED)
             break
         start = clock()
         result = planner.step(points[k])
         times.append(clock() - start)
         configs.append(np.array(result.config, dtype=float))
-        if not result.tip_error_mm <= planner.tip_tolerance_mm:
+        if result.outcome != Outcome.OK:
+            stop = Stop(k + 1, Outcome(result.outcome), segment_limits(result.limit_flags))
             reason = result.limit or "the planner did not converge"
             status = (
                 f"stopped at step {k + 1} of {len(points)}: tip {result.tip_error_mm:.3g} mm "
@@ -295,5 +384,6 @@ def track(
         deviation_mm=deviations(configs_array, points),
         step_time_s=np.array(times),
         status=status,
+        stop=stop,
         extra=extra,
     )

@@ -40,7 +40,7 @@ from contiplan.kinematics.curvature import (
 )
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
-from contiplan.planners.base import Planner, StepResult
+from contiplan.planners.base import Planner, PlannerInputs, StepResult
 from contiplan.planners.objective import (
     BEND_LEVER_MM,
     CHUNK_EDGES,
@@ -50,7 +50,8 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import MAX_SEED, check_integer
+from contiplan.planners.options import MAX_SEED, check_integer, missed_step_result
+from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
 DEFAULT_STARTS = 4
@@ -213,6 +214,8 @@ class Optimal(Planner):
     """
 
     name = "optimal"
+    keeps_track = True  # the objective is the deviation from the whole track
+    inputs = PlannerInputs(scene=True)
     tip_tolerance_mm = 1e-6
 
     def __init__(
@@ -369,8 +372,10 @@ class Optimal(Planner):
         config = config_from_curvature(best[2], self.config_)
         config[2 * n :] = np.minimum(config[2 * n :], robot.theta_max)
         tip_error = float(np.linalg.norm(_tip(config) - target))
-        limit = "" if best[0] == 0.0 else "no start met the tip constraint (point out of reach?)"
-        return StepResult(config, tip_error, limit)
+        if best[0] == 0.0:
+            return StepResult(config, tip_error, Outcome.OK, np.zeros(n, dtype=np.int64))
+        # No start met the tip constraint (the point out of reach?).
+        return missed_step_result(self, config, tip_error)
 
 
 def _tip(config: np.ndarray) -> np.ndarray:

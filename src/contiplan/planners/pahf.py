@@ -21,7 +21,8 @@ from numba import njit
 from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.planners.base import JointStatePlanner, StepResult, describe_limits
+from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult, chain_views
+from contiplan.planners.outcome import Outcome, step_outcome
 from contiplan.planners.registry import register
 
 # Used when no IV is given and no trained model is available: the grid IV with the lowest mean
@@ -34,16 +35,18 @@ _TINY = 1e-12
 MAX_K_L = 1e6
 MAX_IV_ANGLE = 1e3
 
+_new_tuple = tuple.__new__
+_OK = Outcome.OK
+
 
 @njit(cache=True)
-def joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, targets):
+def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, sin_y, targets):
     """Fill ``targets`` (n+1, 3) with the moved joints ``P'_0..P'_n`` of one PAHF update.
 
-    ``joints`` (n+1, 3) and ``config`` (3n,) are the current state; ``target`` (3,) is ``Q_k``.
+    ``joints`` (n+1, 3) and ``config`` (3n,) are the current state; ``target`` (3,) is ``Q_k``;
+    the IV enters as ``k_L`` and the cosines and sines of ``theta_rot`` and ``theta_y``.
     """
     n = config.shape[0] // 3
-    cos_rot, sin_rot = np.cos(theta_rot), np.sin(theta_rot)
-    cos_y, sin_y = np.cos(theta_y), np.sin(theta_y)
     for k in range(3):
         targets[n, k] = target[k]
         targets[0, k] = joints[0, k]
@@ -96,7 +99,16 @@ def joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, target
 def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
                      length_min, length_max, theta_max, targets, limits):  # fmt: skip
     """One PAHF update in place on ``joints``, ``frames`` and ``config``; returns the tip error."""
-    joint_targets_kernel(joints, config, target, k_l, theta_rot, theta_y, targets)
+    joint_targets_kernel(joints, config, target, k_l, np.cos(theta_rot), np.sin(theta_rot),
+                         np.cos(theta_y), np.sin(theta_y), targets)  # fmt: skip
+    return fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
+                                frames, limits, target)  # fmt: skip
+
+
+@njit(cache=True)
+def fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
+                         limits, target):  # fmt: skip
+    """The arc fit of a PAHF update (:func:`fit_configuration_kernel`); returns the tip error."""
     fit_configuration_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                              limits)  # fmt: skip
     n = config.shape[0] // 3
@@ -106,15 +118,47 @@ def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
     return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
+AUXILIARY_TERMS = 5
+
+
+def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float, float, float]:
+    """``(k_L, cos theta_rot, sin theta_rot, cos theta_y, sin theta_y)`` of an IV."""
+    k_l, theta_rot, theta_y = iv
+    return k_l, math.cos(theta_rot), math.sin(theta_rot), math.cos(theta_y), math.sin(theta_y)
+
+
+@njit(cache=True)
+def pahf_packed_step_kernel(values, points, frames, target):
+    """:func:`pahf_step_kernel` on a PAHF planner's packed buffers (:func:`chain_views`).
+
+    Its parameters are the :func:`auxiliary_terms` of the IV (5, computed once, not every step)
+    and then the arc fit's ``LIMIT_*`` masks (n, as floats: one array fewer to pass). A call
+    from Python unboxes four arrays, not nine (each costs about 0.1 us). Returns the tip error
+    (mm) and whether any limit was hit (a step without one need not copy the masks).
+    """
+    config, length_min, length_max, theta_max, parameters, joints, targets = chain_views(
+        values, points
+    )
+    terms, limits = parameters[:AUXILIARY_TERMS], parameters[AUXILIARY_TERMS:]
+    joint_targets_kernel(joints, config, target, terms[0], terms[1], terms[2], terms[3],
+                         terms[4], targets)  # fmt: skip
+    tip_error = fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
+                                     frames, limits, target)  # fmt: skip
+    return tip_error, limits.any()
+
+
 def check_iv(iv: object) -> tuple[float, float, float]:
     """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``0 <= k_L <= MAX_K_L``.
 
-    The angles (rad) are at most :data:`MAX_IV_ANGLE` in size.
+    ``k_L = 0`` is valid (the auxiliary point is the joint itself; the IV grid includes it). The
+    angles (rad) are at most :data:`MAX_IV_ANGLE` in size.
     """
     try:
-        if isinstance(iv, str | bytes):
-            raise TypeError("a string is not an IV")
-        values = tuple(float(v) for v in iv)  # type: ignore[union-attr]
+        items = list(iv)  # type: ignore[call-overload]
+        # float() would read a text character by character, and True as 1
+        if isinstance(iv, str | bytes) or any(isinstance(v, bool | str | bytes) for v in items):
+            raise TypeError
+        values = tuple(float(v) for v in items)
     except (TypeError, ValueError):
         raise PlannerError(
             f"IV must be three numbers k_L, theta_rot, theta_y; got {iv!r}"
@@ -147,6 +191,7 @@ class PAHF(JointStatePlanner):
     """
 
     name = "pahf"
+    inputs = PlannerInputs(iv=True, iv_model=True, scene=True)
 
     def __init__(
         self,
@@ -157,7 +202,7 @@ class PAHF(JointStatePlanner):
         max_adjust_iterations: int = 50,
         iv_source: str | None = None,
     ) -> None:
-        self.iv = check_iv(iv)
+        self._iv = check_iv(iv)
         self.iv_source = iv_source or ("given" if iv is not DEFAULT_IV else "default")
         self.scene = None
         self._adjuster = None
@@ -166,8 +211,14 @@ class PAHF(JointStatePlanner):
 
             self._adjuster = PostureAdjuster(robot, scene, control_points, max_adjust_iterations)
             self.scene = self._adjuster.scene
-        self._targets = np.empty((robot.n + 1, 3))
-        super().__init__(robot)
+        super().__init__(robot, parameters=AUXILIARY_TERMS + robot.n)
+        self._parameters[:AUXILIARY_TERMS] = auxiliary_terms(self.iv)
+        self._limit_codes = self._parameters[AUXILIARY_TERMS:]
+
+    @property
+    def iv(self) -> tuple[float, float, float]:
+        """``[k_L, theta_rot, theta_y]``, fixed at construction (the kernel keeps its terms)."""
+        return self._iv
 
     @property
     def params(self) -> dict[str, Any]:
@@ -187,14 +238,14 @@ class PAHF(JointStatePlanner):
         return [] if self._adjuster is None else list(self._adjuster.iterations_)
 
     def _step(self, target: np.ndarray) -> StepResult:
-        k_l, theta_rot, theta_y = self.iv
-        tip_error = pahf_step_kernel(
-            self._joints, self._frames, self._config, target, k_l, theta_rot, theta_y,
-            self._length_min, self._length_max, self._theta_max, self._targets, self._limits,
-        )  # fmt: skip
+        tip_error, limited = pahf_packed_step_kernel(
+            self._chain_values, self._chain_points, self._frames, target
+        )
         if self._adjuster is not None and self._adjuster.adjust(
             self._joints, self._frames, self._config
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
-        limit = describe_limits(self._limits) if self._limits.any() else ""
-        return StepResult(self._config.copy(), tip_error, limit)
+        flags = self._limit_codes.astype(np.int64) if limited else self._no_limits
+        outcome = _OK if tip_error <= self.tip_tolerance_mm else step_outcome(tip_error, 0.0, flags)
+        # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
+        return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags))

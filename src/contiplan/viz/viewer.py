@@ -20,7 +20,7 @@ import socket
 import threading
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -70,6 +70,111 @@ def check_port_free(host: str, port: int) -> None:
                 f"port {port} on {host} is in use or not allowed ({exc.strerror or exc});"
                 " choose another with --port"
             ) from None
+
+
+def open_server(host: str, port: int, label: str = "contiplan viewer") -> Any:
+    """A viser server on loopback ``host:port`` (port 0: a free one), without viser's banner.
+
+    Raises:
+        InvalidInputError: The port is in use or not allowed.
+    """
+    check_port_free(host, port)
+    viser = require_viser()
+    # viser prints a banner and a goodbye of its own; the command prints the one line.
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    if port and server.get_port() != port:
+        # viser moves to the next port when one is taken (a race with the check above).
+        close_server(server)
+        raise InvalidInputError(f"port {port} on {host} is in use; choose another with --port")
+    return server
+
+
+def close_server(server: Any) -> None:
+    """Stop a server from :func:`open_server`, quietly."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+def page_url(host: str, port: int | None) -> str:
+    """``http://host:port/`` of a running page (InvalidInputError before it runs)."""
+    if port is None:
+        raise InvalidInputError("the viewer is not running")
+    return f"http://{f'[{host}]' if ':' in host else host}:{port}/"
+
+
+def wait_for_signal(stopping: threading.Event, stop: Any) -> None:
+    """Block until Ctrl-C or SIGTERM sets ``stopping`` (or another thread does), then ``stop()``."""
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        # Explicit handlers: a shell may start a background job with SIGINT ignored.
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, lambda *_: stopping.set())
+    try:
+        while not stopping.is_set():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        stop()
+
+
+def draw_body(server: Any, prefix: str, robot: Any, body: np.ndarray, offset: np.ndarray) -> None:
+    """Draw (or redraw) a body as coloured tubes, one a segment, and its tip as a dot.
+
+    Args:
+        server: The viser server.
+        prefix: Scene node prefix (``/run0``): nodes ``{prefix}/segment{j}`` and ``{prefix}/tip``.
+        robot: The robot (segment radii).
+        body: Backbone samples (n, m, 3), mm.
+        offset: Added to every point (3,), mm.
+    """
+    scale = SCENE_UNITS_PER_MM
+    for j, segment in enumerate(body):
+        radius = max(robot.segments[j].radius, 0.5)
+        vertices, faces = tube_mesh(segment, radius, sides=16)
+        server.scene.add_mesh_simple(
+            f"{prefix}/segment{j}", (vertices + offset) * scale, faces,
+            color=_rgb(SEGMENT_COLORS[j % len(SEGMENT_COLORS)]), flat_shading=False,
+        )  # fmt: skip
+    server.scene.add_icosphere(
+        f"{prefix}/tip", radius=0.6 * max(robot.segments[-1].radius, 0.5) * scale,
+        color=(0, 0, 0), position=tuple((body[-1, -1] + offset) * scale),
+    )  # fmt: skip
+
+
+def stage(server: Any, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Theme, a grid and the initial camera for what lies in the box ``lower..upper`` (3,), mm."""
+    scale = SCENE_UNITS_PER_MM
+    server.scene.set_up_direction("+z")
+    # No share button: sharing opens a tunnel through an outside relay; everything stays local.
+    server.gui.configure_theme(
+        control_width="large", dark_mode=False, show_logo=False, show_share_button=False
+    )
+    center = (lower + upper) / 2 * scale
+    size = float(np.max(upper - lower)) * scale
+    extent = (upper - lower) * scale
+    # A 10 mm grid under the runs, 5 cm sections, a little wider than what stands on it.
+    server.scene.add_grid(
+        "/grid", width=extent[0] + 1.0, height=max(extent[1], 2.0) + 1.0, cell_size=0.1,
+        section_size=0.5, position=(center[0], center[1], 0.0),
+    )  # fmt: skip
+    server.initial_camera.look_at = tuple(center)
+    eye = center + np.array([0.0, -1.0 * size, 0.25 * size])
+    server.initial_camera.position = tuple(eye)
+    server.initial_camera.up = (0.0, 0.0, 1.0)
+
+
+def draw_obstacles(server: Any, prefix: str, shapes: Sequence[Any], offset: np.ndarray) -> None:
+    """Draw obstacle primitives, translucent grey, as nodes ``{prefix}/obstacle{o}``."""
+    for o, shape in enumerate(shapes):
+        vertices, faces = shape_mesh(shape)
+        server.scene.add_mesh_simple(
+            f"{prefix}/obstacle{o}", (vertices + offset) * SCENE_UNITS_PER_MM, faces,
+            color=_OBSTACLE_COLOR, opacity=0.45, side="double",
+        )  # fmt: skip
 
 
 def run_offsets(runs: Sequence[RunData], gap_mm: float = 40.0) -> np.ndarray:
@@ -124,7 +229,80 @@ def numbers_markdown(runs: Sequence[RunData], step: int) -> str:
     return "\n".join(lines)
 
 
-class Viewer:
+class BrowserPage:
+    """The life cycle of a viser page on the loopback interface, with a background loop.
+
+    Subclasses draw the page in ``_build`` (``self._server`` is up) and run ``_loop`` in a
+    thread until ``self._stopping`` is set; drawing holds ``self._lock``.
+
+    Attributes:
+        host: The interface served (loopback).
+        port: The port, once started.
+    """
+
+    label = "contiplan viewer"
+
+    def __init__(self) -> None:
+        self._server: Any = None
+        self._handles: dict[str, Any] = {}
+        self._lock = threading.RLock()
+        self._stopping = threading.Event()
+        self._worker: threading.Thread | None = None
+        self.host = "127.0.0.1"
+        self.port: int | None = None
+
+    def _build(self) -> None:
+        raise NotImplementedError
+
+    def _loop(self) -> None:
+        raise NotImplementedError
+
+    def start(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> Self:
+        """Serve the page on ``host:port`` (loopback only; port 0 picks a free one).
+
+        Raises:
+            InvalidInputError: The port is in use, or the host is not a loopback address.
+        """
+        if self._server is not None:
+            raise InvalidInputError("the viewer is already running")
+        host = check_loopback(host)
+        self._server = open_server(host, port, self.label)
+        self.host, self.port = host, self._server.get_port()
+        self._stopping.clear()
+        self._handles.clear()
+        self._build()
+        self._worker = threading.Thread(target=self._loop, name=self.label, daemon=True)
+        self._worker.start()
+        return self
+
+    @property
+    def url(self) -> str:
+        """The page's address (after :meth:`start`)."""
+        return page_url(self.host, self.port)
+
+    def stop(self) -> None:
+        """Stop the loop and shut the server down (idempotent)."""
+        self._stopping.set()
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+            self._worker = None
+        with self._lock:  # no drawing (a button's callback) on a closing server
+            server, self._server = self._server, None
+        if server is not None:
+            close_server(server)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self) -> None:
+        """Block until Ctrl-C or SIGTERM (or :meth:`stop` from another thread), then stop."""
+        wait_for_signal(self._stopping, self.stop)
+
+
+class Viewer(BrowserPage):
     """A browser viewer of one or several runs.
 
     Args:
@@ -148,89 +326,13 @@ class Viewer:
         self.max_step = max(run.steps for run in runs)
         self.step = self.max_step
         self._offsets = run_offsets(runs)
-        self._server: Any = None
-        self._handles: dict[str, Any] = {}
-        self._lock = threading.RLock()
         self._playing = threading.Event()
-        self._stopping = threading.Event()
-        self._player: threading.Thread | None = None
-        self.host = "127.0.0.1"
-        self.port: int | None = None
-
-    # -- life cycle -------------------------------------------------------------------------
-
-    def start(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> Viewer:
-        """Serve the viewer on ``host:port`` (loopback only; port 0 picks a free one).
-
-        Raises:
-            InvalidInputError: The port is in use, or the host is not a loopback address.
-        """
-        if self._server is not None:
-            raise InvalidInputError("the viewer is already running")
-        host = check_loopback(host)
-        check_port_free(host, port)
-        viser = require_viser()
-        # viser prints a banner and a goodbye of its own; the command prints the one line.
-        with contextlib.redirect_stdout(io.StringIO()):
-            server = viser.ViserServer(
-                host=host, port=port, label="contiplan viewer", verbose=False
-            )
-        if port and server.get_port() != port:
-            # viser moves to the next port when one is taken (a race with the check above).
-            with contextlib.redirect_stdout(io.StringIO()):
-                server.stop()
-            raise InvalidInputError(f"port {port} on {host} is in use; choose another with --port")
-        self._server = server
-        self.host, self.port = host, server.get_port()
-        self._stopping.clear()
-        self._handles.clear()
-        self._build()
-        self._player = threading.Thread(target=self._play_loop, name="viewer-play", daemon=True)
-        self._player.start()
-        return self
-
-    @property
-    def url(self) -> str:
-        """The page's address (after :meth:`start`)."""
-        if self.port is None:
-            raise InvalidInputError("the viewer is not running")
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        super().__init__()
 
     def stop(self) -> None:
         """Stop playing and shut the server down (idempotent)."""
-        self._stopping.set()
         self._playing.clear()
-        if self._player is not None:
-            self._player.join(timeout=5)
-            self._player = None
-        if self._server is not None:
-            with contextlib.redirect_stdout(io.StringIO()):
-                self._server.stop()
-            self._server = None
-
-    def __enter__(self) -> Viewer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def wait(self) -> None:
-        """Block until Ctrl-C or SIGTERM (or :meth:`stop` from another thread), then stop."""
-        previous = {}
-        if threading.current_thread() is threading.main_thread():
-            # Explicit handlers: a shell may start a background job with SIGINT ignored.
-            for number in (signal.SIGINT, signal.SIGTERM):
-                previous[number] = signal.signal(number, lambda *_: self._stopping.set())
-        try:
-            while not self._stopping.is_set():
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
-            self.stop()
+        super().stop()
 
     # -- state ------------------------------------------------------------------------------
 
@@ -264,26 +366,8 @@ class Viewer:
     def _build(self) -> None:
         server = self._server
         scale = SCENE_UNITS_PER_MM
-        server.scene.set_up_direction("+z")
-        # No share button: sharing opens a tunnel through an outside relay; everything stays local.
-        server.gui.configure_theme(
-            control_width="large", dark_mode=False, show_logo=False, show_share_button=False
-        )
         lower, upper = scene_bounds(self.runs)
-        lower = lower + self._offsets.min(axis=0)
-        upper = upper + self._offsets.max(axis=0)
-        center = (lower + upper) / 2 * scale
-        size = float(np.max(upper - lower)) * scale
-        extent = (upper - lower) * scale
-        # A 10 mm grid under the runs, 5 cm sections, a little wider than what stands on it.
-        server.scene.add_grid(
-            "/grid", width=extent[0] + 1.0, height=max(extent[1], 2.0) + 1.0, cell_size=0.1,
-            section_size=0.5, position=(center[0], center[1], 0.0),
-        )  # fmt: skip
-        server.initial_camera.look_at = tuple(center)
-        eye = center + np.array([0.0, -1.0 * size, 0.25 * size])
-        server.initial_camera.position = tuple(eye)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
+        stage(server, lower + self._offsets.min(axis=0), upper + self._offsets.max(axis=0))
         for index, run in enumerate(self.runs):
             offset = self._offsets[index]
             prefix = f"/run{index}"
@@ -293,12 +377,7 @@ class Viewer:
                 f"{prefix}/path", (pairs + offset) * scale, colors=_PATH_COLOR, thickness=2.0,
                 thickness_units="screen",
             )  # fmt: skip
-            for o, shape in enumerate(run.obstacles):
-                vertices, faces = shape_mesh(shape)
-                server.scene.add_mesh_simple(
-                    f"{prefix}/obstacle{o}", (vertices + offset) * scale, faces,
-                    color=_OBSTACLE_COLOR, opacity=0.45, side="double",
-                )  # fmt: skip
+            draw_obstacles(server, prefix, run.obstacles, offset)
             # Labels above each run, every other one higher, so neighbours' names never overlap.
             run_lower, run_upper = scene_bounds([run])
             middle = (run_lower[:2] + run_upper[:2]) / 2 + offset[:2]
@@ -353,19 +432,7 @@ class Viewer:
                 k = min(step, run.steps)
                 offset = self._offsets[index]
                 prefix = f"/run{index}"
-                body = run.body(k, _TUBE_SAMPLES)
-                for j, segment in enumerate(body):
-                    radius = max(run.robot.segments[j].radius, 0.5)
-                    vertices, faces = tube_mesh(segment, radius, sides=16)
-                    server.scene.add_mesh_simple(
-                        f"{prefix}/segment{j}", (vertices + offset) * scale, faces,
-                        color=_rgb(SEGMENT_COLORS[j % len(SEGMENT_COLORS)]), flat_shading=False,
-                    )  # fmt: skip
-                tip = body[-1, -1]
-                server.scene.add_icosphere(
-                    f"{prefix}/tip", radius=0.6 * max(run.robot.segments[-1].radius, 0.5) * scale,
-                    color=(0, 0, 0), position=tuple((tip + offset) * scale),
-                )  # fmt: skip
+                draw_body(server, prefix, run.robot, run.body(k, _TUBE_SAMPLES), offset)
                 name = f"{prefix}/region"
                 if show_region and k > 0:
                     quads = deviation_ribbon(run.body(k), run.track(k))
@@ -386,7 +453,7 @@ class Viewer:
         if button is not None:
             button.label = "Pause" if self.playing else "Play"
 
-    def _play_loop(self) -> None:
+    def _loop(self) -> None:
         while not self._stopping.is_set():
             if not self._playing.wait(timeout=0.2):
                 continue
