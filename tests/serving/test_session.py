@@ -171,7 +171,7 @@ def test_record_paths_other_than_regular_files_are_refused(tmp_path):
     unix.bind(str(tmp_path / "sock"))
     try:
         for bad in (tmp_path, link, fifo, tmp_path / "sock", "/dev/null"):
-            with pytest.raises(FileFormatError, match="not a regular file|symbolic link"):
+            with pytest.raises(FileFormatError, match=r"not a regular file|symbolic link"):
                 check_record_path(bad)
     finally:
         unix.close()
