@@ -67,3 +67,7 @@ class ClusterError(ContiplanError):
 
 class ModelError(FileFormatError):
     """A trained IV model file is corrupted, foreign, or made for another robot."""
+
+
+class RecordingError(FileFormatError):
+    """A recording CSV has missing, unknown or malformed columns, or too few rows."""

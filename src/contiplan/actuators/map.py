@@ -12,17 +12,25 @@ initial configuration ``C_init``, in mm.
 In the coordinates ``w = [L - L(C_init), theta cos(phi), theta sin(phi)]`` (shape (3n,)) the map
 is affine, ``positions = M w + offset``, which gives the inverse: exact when ``M`` is square
 (three tendons a segment, no extension motor), least squares when there are more actuators.
+
+A calibrated robot (``[segment.calibration]`` tables, written by ``contiplan calibrate``) gets
+the quasi-static model instead (:class:`~contiplan.calibration.TendonModel`: elastic tendons
+that only pull, slack, segment stiffness, optional hysteresis; docs/calibration.md), and
+``M`` is then its limit of inextensible tendons.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from contiplan.errors import ConfigurationError, RobotError
 from contiplan.kinematics.robot import Robot, split_config, wrap_angle
+
+if TYPE_CHECKING:
+    from contiplan.calibration.model import TendonModel
 
 
 class LimitArrays(NamedTuple):
@@ -77,6 +85,8 @@ class ActuatorMap:
         initial_lengths: ``L(C_init)`` of each segment, mm, shape (n,).
         fixed_length: Segments whose length no actuator sets (``extension = "none"``), (n,).
         limits: Per-actuator limits from the segments' ``[segment.limits]`` tables.
+        quasi_static: The calibrated quasi-static model, or None; when set, :meth:`positions`
+            and :meth:`configs` are its least-tension inverse and its equilibrium.
         matrix: ``M`` of the affine form ``positions = M w + offset``, shape (a, 3n) (derived).
     """
 
@@ -90,6 +100,7 @@ class ActuatorMap:
     initial_lengths: np.ndarray
     fixed_length: np.ndarray
     limits: LimitArrays
+    quasi_static: TendonModel | None = None
     matrix: np.ndarray = field(init=False, repr=False)
     _inverse: np.ndarray = field(init=False, repr=False)
 
@@ -172,7 +183,7 @@ class ActuatorMap:
             limit_rows += [row] * (len(names) - len(limit_rows))
         a = len(names)
         limits = LimitArrays(*(_frozen(column) for column in np.array(limit_rows).T))
-        return cls(
+        rigid = cls(
             names=tuple(names),
             segment=np.array(segment),
             angle_rad=np.array(angle),
@@ -183,6 +194,26 @@ class ActuatorMap:
             initial_lengths=robot.length_min,
             fixed_length=np.array([s.actuation.extension == "none" for s in robot.segments]),
             limits=limits,
+        )
+        if robot.segments[0].calibration is None:
+            return rigid
+        from contiplan.calibration.model import TendonModel
+
+        model = TendonModel.from_robot(robot, rigid)
+        own = model.distance[model.tendon_segment]
+        # inextensible-tendon limit: segment h's distance in each line, slack as the offset
+        return cls(
+            names=rigid.names,
+            segment=rigid.segment,
+            angle_rad=rigid.angle_rad,
+            distance_mm=own,
+            routing=model.routing * model.distance / own[:, None],
+            gain=rigid.gain,
+            offset_mm=-model.slack,
+            initial_lengths=rigid.initial_lengths,
+            fixed_length=rigid.fixed_length,
+            limits=limits,
+            quasi_static=model,
         )
 
     @property
@@ -216,6 +247,8 @@ class ActuatorMap:
                 f"configurations of a {self.n}-segment robot have shape (3n,) = ({3 * self.n},) "
                 f"or (m, {3 * self.n}), got {c.shape}"
             )
+        if self.quasi_static is not None:
+            return self.quasi_static.positions(c).reshape(c.shape[:-1] + (self.count,))
         return self._coordinates(c) @ self.matrix.T + self.offset_mm
 
     def configs(self, positions: np.ndarray) -> np.ndarray:
@@ -223,7 +256,8 @@ class ActuatorMap:
 
         Exact when there are as many actuators as configuration entries, least squares over the
         actuators when there are more. ``phi`` is in (-pi, pi], 0 where ``theta`` is 0; nothing
-        is clamped to the robot's limits.
+        is clamped to the robot's limits. With a quasi-static model, the equilibrium of each
+        row in order (its hysteresis remembers the rows before).
 
         Args:
             positions: mm from ``C_init``, shape (a,) or (m, a).
@@ -236,6 +270,11 @@ class ActuatorMap:
             raise ConfigurationError(
                 f"actuator positions have shape ({self.count},) or (m, {self.count}), got {p.shape}"
             )
+        if self.quasi_static is not None:
+            configs = self.quasi_static.configs(np.atleast_2d(p))
+            phi = wrap_angle(configs[:, self.n : 2 * self.n])
+            configs[:, self.n : 2 * self.n] = phi
+            return configs.reshape(p.shape[:-1] + (3 * self.n,))
         w = (p - self.offset_mm) @ self._inverse.T
         n = self.n
         u, v = w[..., n : 2 * n], w[..., 2 * n :]

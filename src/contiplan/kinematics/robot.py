@@ -21,7 +21,15 @@ import numpy as np
 
 from contiplan.errors import ConfigurationError, FileFormatError, RobotError
 
-_SEGMENT_KEYS = {"length_min", "length_max", "theta_max", "radius", "actuation", "limits"}
+_SEGMENT_KEYS = {
+    "length_min",
+    "length_max",
+    "theta_max",
+    "radius",
+    "actuation",
+    "limits",
+    "calibration",
+}
 ACTUATION_KINDS = ("tendons", "chambers")
 ROUTINGS = ("coupled", "independent")
 EXTENSIONS = ("motor", "tendons", "none")
@@ -211,6 +219,90 @@ def _table(
     return dict(table)
 
 
+def _vector(value: object, what: str, size: int | None = None) -> tuple[float, ...]:
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
+        raise RobotError(f"{what} must be a list of numbers, got {value!r}")
+    numbers = tuple(_finite_float(v, f"{what} entry") for v in value)  # type: ignore[union-attr]
+    if size is not None and len(numbers) != size:
+        raise RobotError(f"{what} must have {size} entries, got {len(numbers)}")
+    return numbers
+
+
+@dataclass(frozen=True)
+class SegmentCalibration:
+    """Fitted quasi-static parameters of a tendon segment: the ``[segment.calibration]`` table.
+
+    Written by ``contiplan calibrate``; see docs/calibration.md for the model.
+
+    Attributes:
+        distance_mm: Effective distance from the backbone of every tendon inside this segment
+            (its own and, with coupled routing, those of the distal segments), mm (> 0).
+        stiffness_mm2: Bending stiffness of the segment over the axial stiffness of a tendon,
+            mm^2 (> 0): pulling a tendon bends each segment it passes by its tension over this.
+        slack_mm: Per tendon, its free length at actuator position 0, mm (> 0: slack by that
+            much, < 0: pre-stretched), shape (count,).
+        hysteresis_rad: Bending gap of the segment's friction element, rad (>= 0; 0: none).
+    """
+
+    distance_mm: float
+    stiffness_mm2: float
+    slack_mm: tuple[float, ...]
+    hysteresis_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        distance = _finite_float(self.distance_mm, "calibration distance_mm")
+        if distance <= 0:
+            raise RobotError(f"calibration distance_mm must be positive, got {distance} mm")
+        object.__setattr__(self, "distance_mm", distance)
+        stiffness = _finite_float(self.stiffness_mm2, "calibration stiffness_mm2")
+        hysteresis = _finite_float(self.hysteresis_rad, "calibration hysteresis_rad")
+        if stiffness <= 0 or hysteresis < 0:
+            raise RobotError(
+                "calibration stiffness_mm2 must be positive and hysteresis_rad non-negative, "
+                f"got {stiffness} and {hysteresis}"
+            )
+        object.__setattr__(self, "stiffness_mm2", stiffness)
+        object.__setattr__(self, "hysteresis_rad", hysteresis)
+        object.__setattr__(self, "slack_mm", _vector(self.slack_mm, "calibration slack_mm"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML/JSON table."""
+        return {
+            "distance_mm": self.distance_mm,
+            "stiffness_mm2": self.stiffness_mm2,
+            "slack_mm": list(self.slack_mm),
+            "hysteresis_rad": self.hysteresis_rad,
+        }
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Where a calibrated robot's base and marker are: the top-level ``[calibration]`` table.
+
+    Attributes:
+        frame_rotation_rad: Rotation vector of the base frame in the measurement (capture)
+            frame, rad, shape (3,).
+        frame_translation_mm: The base origin in the measurement frame, mm, shape (3,).
+        marker_mm: The measured point (marker) in the tip frame, mm, shape (3,).
+    """
+
+    frame_rotation_rad: tuple[float, ...] = (0.0, 0.0, 0.0)
+    frame_translation_mm: tuple[float, ...] = (0.0, 0.0, 0.0)
+    marker_mm: tuple[float, ...] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("frame_rotation_rad", "frame_translation_mm", "marker_mm"):
+            object.__setattr__(self, name, _vector(getattr(self, name), f"calibration {name}", 3))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML/JSON table."""
+        return {name: list(getattr(self, name)) for name in _CALIBRATION_KEYS}
+
+
+_CALIBRATION_KEYS = tuple(Calibration.__dataclass_fields__)
+_SEGMENT_CALIBRATION_KEYS = tuple(SegmentCalibration.__dataclass_fields__)
+
+
 @dataclass(frozen=True)
 class Segment:
     """One constant-curvature segment.
@@ -223,6 +315,8 @@ class Segment:
         actuation: How the segment is driven, or None (a table is parsed with
             :meth:`Actuation.from_dict`).
         limits: Limits of the segment's actuators, or None; needs an actuation.
+        calibration: Fitted quasi-static parameters of its tendons, or None; needs a tendon
+            actuation with one slack per tendon.
     """
 
     length_min: float
@@ -231,6 +325,7 @@ class Segment:
     radius: float = 5.0
     actuation: Actuation | None = None
     limits: ActuatorLimits | None = None
+    calibration: SegmentCalibration | None = None
 
     def __post_init__(self) -> None:
         for name in ("length_min", "length_max", "theta_max", "radius"):
@@ -241,6 +336,18 @@ class Segment:
             object.__setattr__(self, "limits", ActuatorLimits.from_dict(self.limits))
         if self.limits is not None and self.actuation is None:
             raise RobotError("[segment.limits] needs a [segment.actuation] table: limits of what?")
+        if self.calibration is not None and not isinstance(self.calibration, SegmentCalibration):
+            table = _table(self.calibration, "calibration", _SEGMENT_CALIBRATION_KEYS, {"distance_mm", "stiffness_mm2", "slack_mm"})
+            object.__setattr__(self, "calibration", SegmentCalibration(**table))
+        if self.calibration is not None and (
+            self.actuation is None
+            or self.actuation.kind != "tendons"
+            or len(self.calibration.slack_mm) != self.actuation.count
+        ):
+            raise RobotError(
+                "[segment.calibration] needs a tendon [segment.actuation] table and one "
+                "slack_mm entry per tendon"
+            )
         if self.length_min <= 0:
             raise RobotError(f"length_min must be positive, got {self.length_min} mm")
         if self.length_min > self.length_max:
@@ -265,6 +372,8 @@ class Segment:
             data["actuation"] = self.actuation.to_dict()
         if self.limits is not None:
             data["limits"] = self.limits.to_dict()
+        if self.calibration is not None:
+            data["calibration"] = self.calibration.to_dict()
         return data
 
 
@@ -275,10 +384,12 @@ class Robot:
     Attributes:
         segments: The segments from base to tip.
         name: A label for reports and files.
+        calibration: Measurement frame and marker of a calibrated robot, or None.
     """
 
     segments: tuple[Segment, ...]
     name: str = "robot"
+    calibration: Calibration | None = None
     _bounds: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -288,6 +399,11 @@ class Robot:
         if not all(isinstance(s, Segment) for s in segments):
             raise RobotError("segments must be Segment objects")
         object.__setattr__(self, "segments", segments)
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            table = _table(self.calibration, "calibration", _CALIBRATION_KEYS, set())
+            object.__setattr__(self, "calibration", Calibration(**table))
+        if len({s.calibration is None for s in segments}) > 1:
+            raise RobotError("[segment.calibration] must be given for every segment or none")
         lower = np.concatenate([self.length_min, np.full(self.n, -np.inf), np.zeros(self.n)])
         upper = np.concatenate([self.length_max, np.full(self.n, np.inf), self.theta_max])
         lower.setflags(write=False)
@@ -331,9 +447,13 @@ class Robot:
     def to_dict(self) -> dict:
         """JSON-ready ``{"segments": [{length_min, length_max, theta_max, radius}, ...]}``.
 
-        A segment with an actuation (limits) table also has ``"actuation"`` (``"limits"``).
+        A segment with an actuation (limits, calibration) table also has ``"actuation"``
+        (``"limits"``, ``"calibration"``); a calibrated robot has a top-level ``"calibration"``.
         """
-        return {"segments": [s.to_dict() for s in self.segments]}
+        data: dict[str, Any] = {"segments": [s.to_dict() for s in self.segments]}
+        if self.calibration is not None:
+            data["calibration"] = self.calibration.to_dict()
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], name: str | None = None) -> Robot:
@@ -349,14 +469,21 @@ class Robot:
             built = tuple(Segment(**segment) for segment in segments)
         except TypeError as exc:
             raise RobotError(f"malformed segment table: {exc}") from None
-        return cls(built, name=str(name or data.get("name", "robot")))
+        return cls(
+            built, name=str(name or data.get("name", "robot")), calibration=data.get("calibration")
+        )
 
     def to_toml(self) -> str:
         """The robot as a TOML file that :func:`robot_from_toml` reads back to an equal robot."""
         lines = [f"# robot {self.name}"]
+        if self.calibration is not None:
+            lines += ["", "[calibration]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in self.calibration.to_dict().items()]
         for segment in self.segments:
             data = segment.to_dict()
-            tables = {key: data.pop(key) for key in ("actuation", "limits") if key in data}
+            tables = {
+                key: data.pop(key) for key in ("actuation", "limits", "calibration") if key in data
+            }
             lines += ["", "[[segment]]", *(f"{k} = {_toml_value(v)}" for k, v in data.items())]
             for key, table in tables.items():
                 lines += [f"[segment.{key}]"]
@@ -428,7 +555,9 @@ def robot_from_toml(path: str | Path) -> Robot:
 
     Each table has ``length_min`` and ``length_max`` (mm) and optional ``theta_max`` (rad),
     ``radius`` (mm) and ``[segment.actuation]`` / ``[segment.limits]`` tables (see
-    :class:`Actuation`, :class:`ActuatorLimits`, docs/actuators.md).
+    :class:`Actuation`, :class:`ActuatorLimits`, docs/actuators.md); a calibrated robot also has
+    ``[segment.calibration]`` tables and a top-level ``[calibration]`` (:class:`Calibration`,
+    :class:`SegmentCalibration`, docs/calibration.md).
 
     Raises:
         FileFormatError: The file is missing, unreadable or not TOML.
@@ -461,7 +590,10 @@ def robot_from_toml(path: str | Path) -> Robot:
             segments.append(Segment(**table))
         except RobotError as exc:
             raise RobotError(f"robot file {path}, segment {index}: {exc}") from None
-    return Robot(tuple(segments), name=path.stem)
+    try:
+        return Robot(tuple(segments), name=path.stem, calibration=data.get("calibration"))
+    except RobotError as exc:
+        raise RobotError(f"robot file {path}: {exc}") from None
 
 
 def load_robot(spec: str | Path | Robot) -> Robot:
