@@ -190,6 +190,95 @@ def _plot_trajectory(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_recordings(args: argparse.Namespace, names: Sequence[str], *paths: str | None, tips: bool):
+    from contiplan.calibration import read_recording
+    from contiplan.calibration.recording import parse_columns
+
+    columns = parse_columns(args.columns or "")
+    flip = [f.strip() for f in (args.flip or "").split(",") if f.strip()]
+    return [
+        None if p is None else read_recording(p, names, columns=columns, flip=flip, tips=tips)
+        for p in paths
+    ]
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from contiplan.actuators import ActuatorMap
+    from contiplan.calibration import GROUPS, calibrate, plot_calibration, report_dict
+    from contiplan.calibration.model import TendonModel
+    from contiplan.io import atomic_write_text, write_json
+    from contiplan.kinematics.robot import load_robot
+
+    robot = load_robot(args.robot)
+    names = ActuatorMap.from_robot(robot).names
+    TendonModel.from_robot(robot)  # a robot the model cannot describe fails before reading
+    train, validation = _read_recordings(args, names, args.data, args.validate, tips=True)
+    if args.plot is not None:
+        from contiplan.viz._deps import require_matplotlib
+        from contiplan.viz.figures import IMAGE_FORMATS
+
+        require_matplotlib()
+        if FilePath(args.plot).suffix.lstrip(".").lower() not in IMAGE_FORMATS:
+            raise InvalidInputError(f"--plot {args.plot}: choose a .png, .svg, .pdf or .jpg file")
+    groups = GROUPS if args.groups == "all" else None
+    if args.groups not in (None, "all"):
+        groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
+    options = {} if groups is None else {"groups": groups}
+    result = calibrate(
+        robot, train, validation=validation, ablation=not args.no_ablation, **options
+    )
+    header = (
+        f"# calibrated by contiplan calibrate from {args.data} "
+        f"(tip RMSE without mean offset: train {result.train.centered_rmse_mm:.2f} mm"
+        + (
+            ""
+            if result.validation is None
+            else f", validation {result.validation.centered_rmse_mm:.2f} mm"
+        )
+        + ")\n"
+    )
+    sources = {"robot": args.robot, "train": args.data}
+    if args.validate:
+        sources["validation"] = args.validate
+    if args.plot is not None:
+        plot_calibration(result, train, validation, args.plot)
+    if args.report is not None:
+        write_json(args.report, report_dict(result, sources))
+    atomic_write_text(args.out, header + result.robot.to_toml())
+    line = (
+        f"{robot.name}: {result.train.rows} rows, {len(result.fit.values)} parameters "
+        f"({', '.join(result.fit.groups) or 'base only'}) in {result.fit.seconds:.1f} s; "
+        f"tip RMSE train {result.train.rmse_mm:.2f} mm "
+        f"({result.train.centered_rmse_mm:.2f} without mean offset)"
+    )
+    if result.validation is not None:
+        line += (
+            f", validation {result.validation.rmse_mm:.2f} mm "
+            f"({result.validation.centered_rmse_mm:.2f})"
+        )
+    print(f"{line}; wrote {args.out}")
+    for row in result.ablation[1:]:
+        print(
+            f"  {row.change:12s} validation {row.validation_centered_mm:.2f} mm "
+            f"(train {row.train_centered_mm:.2f} mm)"
+        )
+    return 0
+
+
+def _cmd_forward(args: argparse.Namespace) -> int:
+    from contiplan.actuators import ActuatorMap
+    from contiplan.calibration import predict, write_tips
+    from contiplan.kinematics.robot import load_robot
+
+    robot = load_robot(args.robot)
+    names = ActuatorMap.from_robot(robot).names
+    (recording,) = _read_recordings(args, names, args.actuators, tips=False)
+    prediction = predict(robot, recording.positions)
+    write_tips(args.out, recording, prediction.tips, prediction.joints if args.joints else None)
+    print(f"{robot.name}: {len(recording.time_s)} rows; wrote {args.out}")
+    return 0
+
+
 def _cmd_trajectory(args: argparse.Namespace) -> int:
     from contiplan.export import write_trajectory
     from contiplan.export.files import check_suffix
@@ -324,6 +413,41 @@ def build_parser() -> argparse.ArgumentParser:
         "--rate", type=float, default=100.0, help="samples per second (default 100)"
     )
     trajectory.set_defaults(func=_cmd_trajectory)
+
+    recording_help = {
+        "--columns": "rename recording columns first, OLD=NEW,OLD=NEW",
+        "--flip": "comma-separated columns whose sign is flipped (after renaming); "
+        "'actuators' flips every actuator column",
+    }
+    calibrate = commands.add_parser(
+        "calibrate", help="fit the robot's model to recorded actuator positions and tips"
+    )
+    calibrate.add_argument("--robot", required=True, help="nominal robot TOML with actuation")
+    calibrate.add_argument("--data", required=True, help="training recording CSV")
+    calibrate.add_argument("--out", required=True, help="calibrated robot TOML to write")
+    calibrate.add_argument("--validate", help="recording CSV to evaluate on (never fitted)")
+    calibrate.add_argument("--report", help="contiplan.calibration/1 JSON report to write")
+    calibrate.add_argument("--plot", help="figure to write: .png, .svg, .pdf or .jpg")
+    calibrate.add_argument(
+        "--groups",
+        help="parameter groups to fit, comma-separated, or 'all' (default: frame, "
+        "offset, deviation, distance, slack, stiffness; see docs/calibration.md)",
+    )
+    calibrate.add_argument(
+        "--no-ablation", action="store_true", help="skip the per-group refits of the report"
+    )
+    forward = commands.add_parser(
+        "forward", help="predicted tips of a recording's actuator positions, row by row"
+    )
+    forward.add_argument("--robot", required=True, help="robot TOML (calibrated or nominal)")
+    forward.add_argument("--actuators", required=True, help="recording CSV (tips optional)")
+    forward.add_argument("--out", required=True, help="CSV of predicted tips to write")
+    forward.add_argument("--joints", action="store_true", help="add the joint points p0..pn")
+    for command in (calibrate, forward):
+        for option, text in recording_help.items():
+            command.add_argument(option, help=text)
+    calibrate.set_defaults(func=_cmd_calibrate)
+    forward.set_defaults(func=_cmd_forward)
 
     animate = commands.add_parser("animate", help="animation of a run (.gif, or .mp4 with ffmpeg)")
     animate.add_argument("result", help="result JSON file (contiplan.track/1)")

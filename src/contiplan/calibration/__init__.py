@@ -4,6 +4,40 @@ See docs/calibration.md: the quasi-static tendon model (:class:`TendonModel`), t
 format (:func:`read_recording`), the fit (:func:`calibrate`) and its report.
 """
 
-from contiplan.calibration.model import Prediction, TendonModel, observe
+from contiplan.calibration.fit import (
+    DEFAULT_GROUPS,
+    GROUPS,
+    CalibrationResult,
+    Errors,
+    Fit,
+    FittedValue,
+    calibrate,
+    fit_model,
+    tip_errors,
+)
+from contiplan.calibration.model import Prediction, TendonModel, observe, predict
+from contiplan.calibration.recording import Recording, read_recording, write_recording, write_tips
+from contiplan.calibration.report import REPORT_FORMAT, plot_calibration, report_dict
 
-__all__ = ["Prediction", "TendonModel", "observe"]
+__all__ = [
+    "DEFAULT_GROUPS",
+    "GROUPS",
+    "REPORT_FORMAT",
+    "CalibrationResult",
+    "Errors",
+    "Fit",
+    "FittedValue",
+    "Prediction",
+    "Recording",
+    "TendonModel",
+    "calibrate",
+    "fit_model",
+    "observe",
+    "plot_calibration",
+    "predict",
+    "read_recording",
+    "report_dict",
+    "tip_errors",
+    "write_recording",
+    "write_tips",
+]

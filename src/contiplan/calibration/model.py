@@ -30,7 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from contiplan.calibration._kernels import chain_tips_kernel, equilibrium_kernel
 from contiplan.errors import RobotError
-from contiplan.kinematics.robot import Calibration, Robot, SegmentCalibration
+from contiplan.kinematics.robot import Calibration, Robot, SegmentCalibration, wrap_angle
 
 if TYPE_CHECKING:
     from contiplan.actuators import ActuatorMap
@@ -71,6 +71,19 @@ def observe(configs: np.ndarray, calibration: Calibration | None) -> Prediction:
     rotation = Rotation.from_rotvec(calibration.frame_rotation_rad).as_matrix()
     shift = np.array(calibration.frame_translation_mm)
     return Prediction(configs, joints @ rotation.T + shift, tips @ rotation.T + shift)
+
+
+def predict(robot: Robot, positions: np.ndarray) -> Prediction:
+    """What a robot description predicts for actuator positions (m, a), row by row in order.
+
+    The configurations are its actuator map's (``ActuatorMap.from_robot(robot).configs``: the
+    calibrated quasi-static model, or the rigid map of an uncalibrated robot), the points those
+    of forward kinematics, in the robot's measurement frame.
+    """
+    from contiplan.actuators import ActuatorMap
+
+    configs = ActuatorMap.from_robot(robot).configs(np.atleast_2d(positions))
+    return observe(configs, robot.calibration)
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,7 +155,7 @@ class TendonModel:
             own = self.tendon_segment == i
             actuation = dataclasses.replace(
                 segment.actuation,  # type: ignore[arg-type]
-                angles_rad=tuple(float(a) for a in self.angles[own]),
+                angles_rad=tuple(float(a) for a in wrap_angle(self.angles[own])),
                 offset_rad=0.0,
             )
             table = SegmentCalibration(
