@@ -190,7 +190,9 @@ def _plot_trajectory(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_recordings(args: argparse.Namespace, names: Sequence[str], *paths: str | None, tips: bool):
+def _read_recordings(
+    args: argparse.Namespace, names: Sequence[str], *paths: str | None, tips: bool
+):
     from contiplan.calibration import read_recording
     from contiplan.calibration.recording import parse_columns
 

@@ -248,7 +248,7 @@ class ActuatorMap:
                 f"or (m, {3 * self.n}), got {c.shape}"
             )
         if self.quasi_static is not None:
-            return self.quasi_static.positions(c).reshape(c.shape[:-1] + (self.count,))
+            return self.quasi_static.positions(c).reshape((*c.shape[:-1], self.count))
         return self._coordinates(c) @ self.matrix.T + self.offset_mm
 
     def configs(self, positions: np.ndarray) -> np.ndarray:
@@ -274,7 +274,7 @@ class ActuatorMap:
             configs = self.quasi_static.configs(np.atleast_2d(p))
             phi = wrap_angle(configs[:, self.n : 2 * self.n])
             configs[:, self.n : 2 * self.n] = phi
-            return configs.reshape(p.shape[:-1] + (3 * self.n,))
+            return configs.reshape((*p.shape[:-1], 3 * self.n))
         w = (p - self.offset_mm) @ self._inverse.T
         n = self.n
         u, v = w[..., n : 2 * n], w[..., 2 * n :]

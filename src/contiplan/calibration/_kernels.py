@@ -110,8 +110,7 @@ def equilibrium_kernel(G, K, b, width, out):
             alpha = 1.0
             trial = u + step
             while (
-                _energy(trial, G, K, bj, width, rest) > e0 + 1e-4 * alpha * slope
-                and alpha > 1e-8
+                _energy(trial, G, K, bj, width, rest) > e0 + 1e-4 * alpha * slope and alpha > 1e-8
             ):
                 alpha *= 0.5
                 trial = u + alpha * step

@@ -144,7 +144,8 @@ def _blocks(start: TendonModel, groups: Sequence[str], names: Sequence[str]) -> 
                              np.zeros(len(others)), -math.pi / 6, math.pi / 6))  # fmt: skip
     if "distance" in groups:
         blocks.append(_Block("distance", tuple(f"{s}_distance" for s in segments), "mm",
-                             start.distance.copy(), 0.05 * start.distance.min(), np.inf))  # fmt: skip
+                             start.distance.copy(), 0.05 * start.distance.min(),
+                             np.inf))  # fmt: skip
     if "slack" in groups:
         blocks.append(_Block("slack", tuple(f"{name}_slack" for name in names), "mm",
                              start.slack.copy(), -np.inf, np.inf))  # fmt: skip
@@ -152,8 +153,8 @@ def _blocks(start: TendonModel, groups: Sequence[str], names: Sequence[str]) -> 
         blocks.append(_Block("stiffness", tuple(f"{s}_log_stiffness" for s in segments), "log mm^2",
                              np.log(start.stiffness), -np.inf, np.inf))  # fmt: skip
     else:
-        blocks.append(_Block("base", ("log_stiffness",), "log mm^2",
-                             np.log([np.exp(np.mean(np.log(start.stiffness)))]), -np.inf, np.inf))  # fmt: skip
+        shared = np.mean(np.log(start.stiffness), keepdims=True)
+        blocks.append(_Block("base", ("log_stiffness",), "log mm^2", shared, -np.inf, np.inf))
     if "hysteresis" in groups:
         blocks.append(_Block("hysteresis", tuple(f"{s}_hysteresis" for s in segments), "rad",
                              np.maximum(start.hysteresis, _HYSTERESIS_START), 0.0,
@@ -240,7 +241,7 @@ def _grid_start(
     for _sweep in range(2):
         for coordinate in coordinates:
             trials = [rotated(best, coordinate, 2 * math.pi * k / _GRID) for k in range(_GRID)]
-            best = min(trials + [best], key=cost)
+            best = min([*trials, best], key=cost)
     return _with_best_translation(best, recording)
 
 

@@ -133,20 +133,25 @@ class TendonModel:
                     f"segment {i}: the quasi-static model needs tendons on fixed-length segments "
                     '(kind = "tendons", extension = "none")'
                 )
-        fitted = [s.calibration for s in robot.segments]
-        nominal = np.array([s.actuation.distance_mm for s in robot.segments])  # type: ignore[union-attr]
-        distance = np.array([c.distance_mm for c in fitted]) if fitted[0] else nominal
+        tables = [s.calibration for s in robot.segments]
+        distance = np.array([s.actuation.distance_mm for s in robot.segments])  # type: ignore[union-attr]
+        stiffness, slack, hysteresis = distance**2, np.zeros(amap.count), np.zeros(robot.n)
+        if tables[0] is not None:
+            distance = np.array([t.distance_mm for t in tables])  # type: ignore[union-attr]
+            stiffness = np.array([t.stiffness_mm2 for t in tables])  # type: ignore[union-attr]
+            slack = np.concatenate([t.slack_mm for t in tables])  # type: ignore[union-attr]
+            hysteresis = np.array([t.hysteresis_rad for t in tables])  # type: ignore[union-attr]
         return cls(
             lengths=robot.length_min,
             tendon_segment=amap.segment - 1,
             routing=(amap.routing > 0).astype(float),
             angles=np.array(amap.angle_rad),
             distance=distance,
-            stiffness=np.array([c.stiffness_mm2 for c in fitted]) if fitted[0] else nominal**2,
-            slack=np.concatenate([c.slack_mm for c in fitted]) if fitted[0] else np.zeros(amap.count),
-            hysteresis=np.array([c.hysteresis_rad for c in fitted]) if fitted[0] else np.zeros(robot.n),
+            stiffness=stiffness,
+            slack=slack,
+            hysteresis=hysteresis,
             calibration=robot.calibration or Calibration(),
-        )  # fmt: skip
+        )
 
     def to_robot(self, robot: Robot) -> Robot:
         """``robot`` with this model's values in its actuation and calibration tables."""

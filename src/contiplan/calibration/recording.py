@@ -144,7 +144,11 @@ def read_recording(
                 )
             values[r - 2, c] = -number if name in flipped else number
     table = {name: values[:, c] for c, name in enumerate(numeric)}
-    labels = tuple(row[index["label"]].strip() for row in body) if "label" in index else ("",) * len(body)
+    labels = (
+        tuple(row[index["label"]].strip() for row in body)
+        if "label" in index
+        else ("",) * len(body)
+    )
     has_tips = all(name in table for name in TIP_COLUMNS)
     return Recording(
         time_s=table["time_s"],

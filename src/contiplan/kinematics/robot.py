@@ -337,7 +337,12 @@ class Segment:
         if self.limits is not None and self.actuation is None:
             raise RobotError("[segment.limits] needs a [segment.actuation] table: limits of what?")
         if self.calibration is not None and not isinstance(self.calibration, SegmentCalibration):
-            table = _table(self.calibration, "calibration", _SEGMENT_CALIBRATION_KEYS, {"distance_mm", "stiffness_mm2", "slack_mm"})
+            table = _table(
+                self.calibration,
+                "calibration",
+                _SEGMENT_CALIBRATION_KEYS,
+                {"distance_mm", "stiffness_mm2", "slack_mm"},
+            )
             object.__setattr__(self, "calibration", SegmentCalibration(**table))
         if self.calibration is not None and (
             self.actuation is None
