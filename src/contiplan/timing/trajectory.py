@@ -1,9 +1,10 @@
 """Time-optimal trajectories through planned configurations, within actuator limits.
 
 The planned configurations ``C_0..C_p`` become actuator positions ``P_0..P_p``
-(:class:`~contiplan.actuators.ActuatorMap`). A cubic spline through them is the geometric path,
-its parameter ``s`` the chord length in time units (per step, the largest ``|dP| / max_velocity``
-over the actuators); toppra finds the fastest ``s(t)`` from rest to rest under every actuator's
+(:class:`~contiplan.actuators.ActuatorMap`). A monotone (PCHIP) cubic through them is the
+geometric path, so every actuator moves monotonically from one planned position to the next; its
+parameter ``s`` is the chord length in time units (per step, the largest ``|dP| / max_velocity``
+over the actuators). toppra finds the fastest ``s(t)`` from rest to rest under every actuator's
 velocity and acceleration limits. toppra keeps the limits at its grid points only, so the whole
 motion is then slowed uniformly by the (small) factor that keeps them everywhere in between.
 
@@ -32,7 +33,8 @@ from contiplan.timing._deps import require_ruckig, require_toppra
 
 DEFAULT_RATE_HZ = 100.0
 MAX_SAMPLES = 10_000_000
-_GRID_PER_STEP = 16  # toppra grid points per planned step
+_GRID_PER_STEP = 16  # toppra grid points per planned step, at least
+_GRID_POINTS = 1000  # toppra grid points in all, at least (a coarse grid is slower than needed)
 _CHECK_PER_GRID = 8  # limit checks per toppra grid interval
 _LIMIT_MARGIN = 1e-4  # relative slack left below the limits by the uniform slow-down
 _SPEED_SCALES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)  # ruckig: fractions of toppra's waypoint speeds
@@ -57,6 +59,8 @@ class Trajectory(NamedTuple):
         limits: The actuators' limits (each (a,)).
         travel_bound_s: A lower bound on the duration: the largest over the actuators of
             (total travel through the planned positions) / ``max_velocity``, s.
+        step_bound_s: A tighter lower bound for a motion through the planned configurations in
+            order: the sum over the steps of the largest ``|change| / max_velocity``, s.
         jerk_limited: Whether ruckig timed it under jerk limits (else toppra alone).
         completed: Whether the plan reached the end of its path.
         status: ``"ok"``, or how the plan stopped early (it is timed to its last step).
@@ -73,6 +77,7 @@ class Trajectory(NamedTuple):
     step_times_s: np.ndarray
     limits: LimitArrays
     travel_bound_s: float
+    step_bound_s: float
     jerk_limited: bool
     completed: bool
     status: str
@@ -103,13 +108,14 @@ class _Profile(NamedTuple):
     waypoint_velocities: np.ndarray
 
 
-def _require_limits(robot: Robot) -> None:
-    for i, segment in enumerate(robot.segments, start=1):
-        if segment.limits is None:
-            raise TrajectoryError(
-                f"segment {i} of robot {robot.name!r} has no [segment.limits] table: a trajectory "
-                f"needs max_velocity and max_acceleration for every actuator"
-            )
+def _require_limits(amap: ActuatorMap, robot: Robot) -> None:
+    finite = np.isfinite(amap.limits.max_velocity) & np.isfinite(amap.limits.max_acceleration)
+    if not finite.all():
+        i = int(amap.segment[np.argmin(finite)])
+        raise TrajectoryError(
+            f"segment {i} of robot {robot.name!r} has no [segment.limits] table: a trajectory "
+            f"needs max_velocity and max_acceleration for every actuator"
+        )
 
 
 def _check_positions(
@@ -135,17 +141,48 @@ def _check_positions(
     )
 
 
+def _monotone_path(ta: Any, knots: np.ndarray, points: np.ndarray) -> Any:
+    """toppra's geometric path through ``points`` (w, a) at ``knots`` (w,): a PCHIP interpolant,
+    so each actuator moves monotonically between consecutive points (a cubic spline overshoots
+    them by up to 2.4 mm on Path2) at the price of a second derivative that jumps at the knots."""
+    from scipy.interpolate import PchipInterpolator
+
+    spline = PchipInterpolator(knots, points, axis=0)
+    derivatives = (spline, spline.derivative(1), spline.derivative(2))
+
+    class MonotonePath(ta.interpolator.AbstractGeometricPath):
+        def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
+            return derivatives[order](s)
+
+        @property
+        def dof(self) -> int:
+            return points.shape[1]
+
+        @property
+        def path_interval(self) -> np.ndarray:
+            return np.array([knots[0], knots[-1]])
+
+        @property
+        def waypoints(self) -> tuple[np.ndarray, np.ndarray]:
+            return knots, points
+
+    return MonotonePath()
+
+
 def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
-    """Time-optimal rest-to-rest motion along a cubic spline through ``points`` (w, a)."""
+    """Time-optimal rest-to-rest motion along the monotone path through ``points`` (w, a)."""
     ta = require_toppra()
     from toppra import algorithm, constraint
 
     vmax, amax = limits.max_velocity, limits.max_acceleration
     chords = np.max(np.abs(np.diff(points, axis=0)) / vmax, axis=1)
     knots = np.concatenate([[0.0], np.cumsum(chords)])
-    path = ta.SplineInterpolator(knots, points)
-    fractions = np.arange(_GRID_PER_STEP) / _GRID_PER_STEP
+    path = _monotone_path(ta, knots, points)
+    per_step = max(_GRID_PER_STEP, math.ceil(_GRID_POINTS / len(chords)))
+    fractions = np.arange(per_step) / per_step
     grid = np.append((knots[:-1, None] + np.outer(chords, fractions)).ravel(), knots[-1])
+    # the path's second derivative jumps at the knots: constrain just before each one too
+    grid = np.sort(np.append(grid, knots[1:-1] - 1e-6 * np.minimum(chords[:-1], chords[1:])))
     constraints = [
         constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
         constraint.JointAccelerationConstraint(
@@ -153,27 +190,48 @@ def _toppra_profile(points: np.ndarray, limits: LimitArrays) -> _Profile:
             discretization_scheme=constraint.DiscretizationType.Interpolation,
         ),
     ]
-    solver = algorithm.TOPPRA(
-        constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel"
-    )
-    timed = solver.compute_trajectory(0.0, 0.0)
-    if timed is None:
+    solver = algorithm.TOPPRA(constraints, path, gridpoints=grid)
+    _, speed, _ = solver.compute_parameterization(0.0, 0.0)
+    if speed is None or not np.all(np.isfinite(speed)):
         raise TrajectoryError("toppra found no time parameterisation of the plan")
-    speed = np.asarray(solver.problem_data.sd_vec, dtype=float)
-    # the parameteriser's own times at the grid points (constant path acceleration between)
-    grid_times = np.concatenate([[0.0], np.cumsum(2 * np.diff(grid) / (speed[:-1] + speed[1:]))])
-    check = np.linspace(0.0, timed.duration, _CHECK_PER_GRID * len(grid))
-    over_velocity = np.max(np.abs(timed(check, 1)) / vmax)
-    over_acceleration = np.max(np.abs(timed(check, 2)) / amax)
+    # between grid points the path acceleration is constant (as toppra's ParametrizeConstAccel)
+    step = np.diff(grid)
+    path_acceleration = (speed[1:] ** 2 - speed[:-1] ** 2) / (2 * step)
+    grid_times = np.concatenate([[0.0], np.cumsum(2 * step / (speed[:-1] + speed[1:]))])
+
+    def joint_state(s_values, s_speed, interval):
+        d1 = path(s_values, 1)
+        return (
+            path(s_values),
+            d1 * s_speed[:, None],
+            path(s_values, 2) * s_speed[:, None] ** 2 + d1 * path_acceleration[interval, None],
+        )
+
+    # toppra keeps the limits at its grid points: check in between, slow down uniformly to fit
+    interval = np.repeat(np.arange(len(step)), _CHECK_PER_GRID)
+    offset = np.tile(np.arange(_CHECK_PER_GRID) / _CHECK_PER_GRID, len(step)) * step[interval]
+    squared = speed[interval] ** 2 + 2 * path_acceleration[interval] * offset
+    _, velocity, acceleration = joint_state(
+        grid[interval] + offset, np.sqrt(np.maximum(squared, 0.0)), interval
+    )
+    over_velocity = np.max(np.abs(velocity) / vmax)
+    over_acceleration = np.max(np.abs(acceleration) / amax)
     slow = max(1.0, over_velocity, math.sqrt(over_acceleration)) * (1 + _LIMIT_MARGIN)
 
     def evaluate(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        inner = np.clip(np.asarray(times) / slow, 0.0, timed.duration)
-        return timed(inner), timed(inner, 1) / slow, timed(inner, 2) / slow**2
+        inner = np.clip(np.asarray(times, dtype=float) / slow, 0.0, grid_times[-1])
+        i = np.clip(np.searchsorted(grid_times, inner, side="right") - 1, 0, len(step) - 1)
+        tau = inner - grid_times[i]
+        s_values = np.clip(grid[i] + speed[i] * tau + 0.5 * path_acceleration[i] * tau**2,
+                           grid[i], grid[i + 1])  # fmt: skip
+        position, velocity, acceleration = joint_state(
+            s_values, np.maximum(speed[i] + path_acceleration[i] * tau, 0.0), i
+        )
+        return position, velocity / slow, acceleration / slow**2
 
-    at_knots = np.arange(0, len(grid), _GRID_PER_STEP)
+    at_knots = np.searchsorted(grid, knots)
     return _Profile(
-        duration=float(timed.duration * slow),
+        duration=float(grid_times[-1] * slow),
         evaluate=evaluate,
         step_times=grid_times[at_knots] * slow,
         waypoint_velocities=path(knots, 1) * speed[at_knots, None] / slow,
@@ -190,12 +248,12 @@ def _ruckig_profile(points: np.ndarray, limits: LimitArrays, velocities: np.ndar
     best: list[Any] | None = None
     for scale in _SPEED_SCALES:
         targets = np.clip(velocities * scale, -cap, cap)
-        targets[-1] = 0.0
+        targets[[0, -1]] = 0.0  # rest to rest
         pieces: list[Any] = []
         for k in range(len(points) - 1):
             request = rk.InputParameter(dofs)
             request.current_position = points[k]
-            request.current_velocity = targets[k] if k else np.zeros(dofs)
+            request.current_velocity = targets[k]
             request.current_acceleration = np.zeros(dofs)
             request.target_position = points[k + 1]
             request.target_velocity = targets[k + 1]
@@ -221,17 +279,21 @@ def _ruckig_profile(points: np.ndarray, limits: LimitArrays, velocities: np.ndar
     def evaluate(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         times = np.asarray(times, dtype=float)
         index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(best) - 1)
-        states = [
-            best[i].at_time(min(t - starts[i], best[i].duration)) for t, i in zip(times, index)
-        ]
-        position, velocity, acceleration = (np.array(s, dtype=float) for s in zip(*states))
+        local = np.minimum(times - starts[index], [best[i].duration for i in index])
+        states = [best[i].at_time(t) for t, i in zip(local, index, strict=True)]
+        columns = zip(*states, strict=True)
+        position, velocity, acceleration = (np.array(c, dtype=float) for c in columns)
         return position, velocity, acceleration
 
     return _Profile(float(starts[-1]), evaluate, starts, velocities)
 
 
 def _sample_times(duration: float, step_times: np.ndarray, rate_hz: float) -> np.ndarray:
-    """Times at ``rate_hz`` from 0 and every step instant, increasing, ``duration`` last."""
+    """Times at ``rate_hz`` from 0 and every step instant, increasing, ``duration`` last.
+
+    A uniform time closer than a quarter period to a step instant is left out (the instant
+    replaces it), so no two samples are much closer than the steps themselves.
+    """
     if duration * rate_hz > MAX_SAMPLES:
         raise TrajectoryError(
             f"{duration:.4g} s at {rate_hz:g} Hz is more than {MAX_SAMPLES} samples; lower --rate"
@@ -241,7 +303,7 @@ def _sample_times(duration: float, step_times: np.ndarray, rate_hz: float) -> np
     gap = np.minimum(
         np.abs(uniform - step_times[nearest - 1]), np.abs(uniform - step_times[nearest])
     )
-    times = np.union1d(uniform[gap > _SAME_TIME_S], step_times)
+    times = np.union1d(uniform[gap > 0.25 / rate_hz], step_times)
     return times[times <= duration + _SAME_TIME_S]
 
 
@@ -274,12 +336,12 @@ def time_optimal_trajectory(
     """
     if (
         isinstance(rate_hz, bool)
-        or not (isinstance(rate_hz, int | float) and rate_hz > 0)
-        or not (math.isfinite(rate_hz))
+        or not isinstance(rate_hz, int | float)
+        or not 0 < rate_hz < math.inf
     ):
         raise TrajectoryError(f"the sampling rate must be a positive number of Hz, got {rate_hz!r}")
     amap = ActuatorMap.from_robot(robot) if actuators is None else actuators
-    _require_limits(robot)
+    _require_limits(amap, robot)
     planned = np.asarray(configs, dtype=float)
     if planned.ndim != 2 or len(planned) == 0:
         raise ConfigurationError(
@@ -338,6 +400,9 @@ def time_optimal_trajectory(
         travel_bound_s=float(
             np.max(np.abs(np.diff(points, axis=0)).sum(axis=0) / amap.limits.max_velocity)
         ),
+        step_bound_s=float(
+            np.sum(np.max(np.abs(np.diff(points, axis=0)) / amap.limits.max_velocity, axis=1))
+        ),
         jerk_limited=jerk_limited,
         completed=status == "ok",
         status=status,
@@ -355,7 +420,8 @@ def check_same_robot(robot: Robot, planned_for: Mapping[str, Any], source: str) 
             f"{source} was planned for robot {name!r} with {count} segments, not for "
             f"{robot.name!r} with {robot.n}"
         )
-    for i, (theirs, mine) in enumerate(zip(segments, robot.to_dict()["segments"]), start=1):
+    mine_all = robot.to_dict()["segments"]
+    for i, (theirs, mine) in enumerate(zip(segments, mine_all, strict=True), start=1):
         for key in _GEOMETRY_KEYS:
             value = theirs.get(key) if isinstance(theirs, Mapping) else None
             if not isinstance(value, int | float) or not math.isclose(
