@@ -206,64 +206,29 @@ def _read_recordings(
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from contiplan.actuators import ActuatorMap
-    from contiplan.calibration import GROUPS, calibrate, plot_calibration, report_dict
+    from contiplan.calibration import calibrate, parse_groups, plot_calibration, report_dict
     from contiplan.calibration.model import TendonModel
+    from contiplan.calibration.report import calibrated_toml, check_figure_file, summary
     from contiplan.io import atomic_write_text, write_json
     from contiplan.kinematics.robot import load_robot
 
     robot = load_robot(args.robot)
     names = ActuatorMap.from_robot(robot).names
     TendonModel.from_robot(robot)  # a robot the model cannot describe fails before reading
+    groups = parse_groups(args.groups)
     train, validation = _read_recordings(args, names, args.data, args.validate, tips=True)
     if args.plot is not None:
-        from contiplan.viz._deps import require_matplotlib
-        from contiplan.viz.figures import IMAGE_FORMATS
-
-        require_matplotlib()
-        if FilePath(args.plot).suffix.lstrip(".").lower() not in IMAGE_FORMATS:
-            raise InvalidInputError(f"--plot {args.plot}: choose a .png, .svg, .pdf or .jpg file")
-    groups = GROUPS if args.groups == "all" else None
-    if args.groups not in (None, "all"):
-        groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
-    options = {} if groups is None else {"groups": groups}
+        check_figure_file(args.plot)
     result = calibrate(
-        robot, train, validation=validation, ablation=not args.no_ablation, **options
+        robot, train, validation=validation, groups=groups, ablation=not args.no_ablation
     )
-    header = (
-        f"# calibrated by contiplan calibrate from {args.data} "
-        f"(tip RMSE without mean offset: train {result.train.centered_rmse_mm:.2f} mm"
-        + (
-            ""
-            if result.validation is None
-            else f", validation {result.validation.centered_rmse_mm:.2f} mm"
-        )
-        + ")\n"
-    )
-    sources = {"robot": args.robot, "train": args.data}
-    if args.validate:
-        sources["validation"] = args.validate
     if args.plot is not None:
         plot_calibration(result, train, validation, args.plot)
     if args.report is not None:
+        sources = {"robot": args.robot, "train": args.data, "validation": args.validate}
         write_json(args.report, report_dict(result, sources))
-    atomic_write_text(args.out, header + result.robot.to_toml())
-    line = (
-        f"{robot.name}: {result.train.rows} rows, {len(result.fit.values)} parameters "
-        f"({', '.join(result.fit.groups) or 'base only'}) in {result.fit.seconds:.1f} s; "
-        f"tip RMSE train {result.train.rmse_mm:.2f} mm "
-        f"({result.train.centered_rmse_mm:.2f} without mean offset)"
-    )
-    if result.validation is not None:
-        line += (
-            f", validation {result.validation.rmse_mm:.2f} mm "
-            f"({result.validation.centered_rmse_mm:.2f})"
-        )
-    print(f"{line}; wrote {args.out}")
-    for row in result.ablation[1:]:
-        print(
-            f"  {row.change:12s} validation {row.validation_centered_mm:.2f} mm "
-            f"(train {row.train_centered_mm:.2f} mm)"
-        )
+    atomic_write_text(args.out, calibrated_toml(result, args.data))
+    print(f"{summary(result)}\nwrote {args.out}")
     return 0
 
 

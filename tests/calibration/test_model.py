@@ -112,3 +112,29 @@ def test_a_calibrated_robot_description_reproduces_its_model(tmp_path):
 def test_the_model_needs_fixed_length_tendon_segments():
     with pytest.raises(RobotError, match="fixed-length"):
         TendonModel.from_robot(nominal_robot(extension="motor"))
+
+
+def test_a_calibrated_robot_is_timed_with_its_calibrated_map():
+    """The trajectory of a calibrated robot passes the model's positions of each planned step."""
+    import dataclasses
+
+    from contiplan.kinematics.robot import Robot
+    from contiplan.timing import time_optimal_trajectory
+
+    limits = {"max_velocity": 20.0, "max_acceleration": 200.0}
+    nominal = nominal_robot()
+    with_limits = Robot(
+        tuple(dataclasses.replace(s, limits=limits) for s in nominal.segments), name="limited"
+    )
+    rng = np.random.default_rng(8)
+    model = true_model(rng)
+    robot = model.to_robot(with_limits)
+    positions = np.linspace(np.full(9, 4.0), pulls(rng, 1)[0], 4)
+    configs = model.configs(positions)
+    trajectory = time_optimal_trajectory(robot, configs, 50.0)
+    at_steps = np.searchsorted(trajectory.time_s, trajectory.step_times_s - 1e-9)
+    np.testing.assert_allclose(
+        trajectory.positions_mm[at_steps], model.positions(configs), atol=1e-6
+    )
+    rigid = time_optimal_trajectory(with_limits, configs, 50.0)
+    assert np.max(np.abs(rigid.positions_mm[-1] - trajectory.positions_mm[-1])) > 0.5

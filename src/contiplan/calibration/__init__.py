@@ -13,6 +13,7 @@ from contiplan.calibration.fit import (
     FittedValue,
     calibrate,
     fit_model,
+    parse_groups,
     tip_errors,
 )
 from contiplan.calibration.model import Prediction, TendonModel, observe, predict
@@ -33,6 +34,7 @@ __all__ = [
     "calibrate",
     "fit_model",
     "observe",
+    "parse_groups",
     "plot_calibration",
     "predict",
     "read_recording",

@@ -44,6 +44,21 @@ _GRID = 12  # angles tried per grid coordinate (30 degrees apart)
 _HYSTERESIS_START, _HYSTERESIS_MAX = 0.005, 0.2  # rad
 
 
+def parse_groups(text: str | None) -> tuple[str, ...]:
+    """``"frame,offset"`` -> the groups; None -> :data:`DEFAULT_GROUPS`; ``"all"`` -> all."""
+    if text is None:
+        return DEFAULT_GROUPS
+    if text.strip() == "all":
+        return GROUPS
+    groups = tuple(g.strip() for g in text.split(",") if g.strip())
+    unknown = set(groups) - set(GROUPS)
+    if unknown:
+        raise InvalidInputError(
+            f"unknown parameter group(s) {', '.join(sorted(unknown))} (known: {', '.join(GROUPS)})"
+        )
+    return groups
+
+
 class FittedValue(NamedTuple):
     """One fitted parameter: ``name`` (e.g. ``seg2_offset``), value, 1-sigma, unit."""
 
@@ -267,11 +282,7 @@ def fit_model(
         InvalidInputError: Unknown group.
         RecordingError: No tips, or fewer residuals than parameters.
     """
-    unknown = set(groups) - set(GROUPS)
-    if unknown:
-        raise InvalidInputError(
-            f"unknown parameter group(s) {', '.join(sorted(unknown))} (known: {', '.join(GROUPS)})"
-        )
+    parse_groups(",".join(groups))  # unknown names fail
     if recording.tips is None:
         raise RecordingError("calibration needs measured tips (tip_x, tip_y, tip_z)")
     groups = tuple(g for g in GROUPS if g in groups)

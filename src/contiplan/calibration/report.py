@@ -42,7 +42,7 @@ def report_dict(result: CalibrationResult, sources: dict[str, str] | None = None
     return {
         "format": REPORT_FORMAT,
         "robot": result.robot.name,
-        "sources": dict(sources or {}),
+        "sources": {k: v for k, v in (sources or {}).items() if v is not None},
         "groups": list(fit.groups),
         "fit": {
             "seconds": fit.seconds,
@@ -56,6 +56,49 @@ def report_dict(result: CalibrationResult, sources: dict[str, str] | None = None
         "parameters": [value._asdict() for value in fit.values],
         "ablation": [row._asdict() for row in result.ablation],
     }
+
+
+def calibrated_toml(result: CalibrationResult, source: str) -> str:
+    """The calibrated robot as TOML, headed by a comment naming its recording and its errors."""
+    errors = f"train {result.train.centered_rmse_mm:.2f} mm"
+    if result.validation is not None:
+        errors += f", validation {result.validation.centered_rmse_mm:.2f} mm"
+    return (
+        f"# calibrated by contiplan calibrate from {source} "
+        f"(tip RMSE without mean offset: {errors})\n" + result.robot.to_toml()
+    )
+
+
+def summary(result: CalibrationResult) -> str:
+    """A few lines for people: fit size and time, errors, the ablation's validation errors."""
+    fit = result.fit
+    line = (
+        f"{result.robot.name}: {result.train.rows} rows, {len(fit.values)} parameters "
+        f"({', '.join(fit.groups) or 'base only'}) in {fit.seconds:.1f} s; tip RMSE train "
+        f"{result.train.rmse_mm:.2f} mm ({result.train.centered_rmse_mm:.2f} without mean offset)"
+    )
+    if result.validation is not None:
+        line += (
+            f", validation {result.validation.rmse_mm:.2f} mm "
+            f"({result.validation.centered_rmse_mm:.2f})"
+        )
+    lines = [line]
+    for row in result.ablation[1:]:
+        lines.append(
+            f"  {row.change:12s} validation {row.validation_centered_mm:.2f} mm "
+            f"(train {row.train_centered_mm:.2f} mm)"
+        )
+    return "\n".join(lines)
+
+
+def check_figure_file(path: str | os.PathLike) -> None:
+    """Fail early (before a fit) on a figure name without an image suffix or without matplotlib."""
+    from contiplan.viz._deps import require_matplotlib
+    from contiplan.viz.figures import IMAGE_FORMATS
+
+    require_matplotlib()
+    if Path(path).suffix.lstrip(".").lower() not in IMAGE_FORMATS:
+        raise InvalidInputError(f"cannot write {path}: choose a .png, .svg, .pdf or .jpg file")
 
 
 def calibration_figure(
@@ -109,8 +152,7 @@ def plot_calibration(
     dpi: float = 100.0,
 ) -> Path:
     """Write :func:`calibration_figure` to ``out`` (png, svg, pdf or jpg)."""
-    from contiplan.viz.figures import IMAGE_FORMATS, save_figure
+    from contiplan.viz.figures import save_figure
 
-    if Path(out).suffix.lstrip(".").lower() not in IMAGE_FORMATS:
-        raise InvalidInputError(f"cannot write {out}: choose a .png, .svg, .pdf or .jpg file")
+    check_figure_file(out)
     return save_figure(calibration_figure(result, train, validation, dpi), out)
