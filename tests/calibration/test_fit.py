@@ -58,6 +58,7 @@ def test_calibration_recovers_the_parameters_within_their_uncertainty(synthetic)
     truth, _, _, fit = synthetic
     expected = _true_values(truth, np.array(fit.model.calibration.frame_rotation_rad))
     assert len(fit.values) == 3 + 3 + 3 + 2 + 6 + 3 + 9 + 3
+    scores = []
     for value in fit.values:
         true = expected[value.name]
         if value.unit == "rad":  # angles modulo a turn
@@ -66,6 +67,9 @@ def test_calibration_recovers_the_parameters_within_their_uncertainty(synthetic)
             gap = value.value - true
         assert 0 < value.std < 1.0, value
         assert abs(gap) < 4 * value.std, (value, true)
+        scores.append(gap / value.std)
+    # and the uncertainties are not inflated: the errors fill them (correlated, so loosely)
+    assert 0.3 < np.sqrt(np.mean(np.square(scores))) < 2.0
 
 
 def test_calibration_predicts_held_out_rows_to_the_noise_level(synthetic):
