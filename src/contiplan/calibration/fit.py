@@ -280,7 +280,7 @@ def fit_model(
 
     Raises:
         InvalidInputError: Unknown group.
-        RecordingError: No tips, or fewer residuals than parameters.
+        RecordingError: No tips, or fewer rows than parameters.
     """
     parse_groups(",".join(groups))  # unknown names fail
     if recording.tips is None:
@@ -288,10 +288,10 @@ def fit_model(
     groups = tuple(g for g in GROUPS if g in groups)
     names = recording.names
     size = sum(len(b.names) for b in _blocks(start, groups, names))
-    if 3 * len(recording.tips) <= size:
+    if len(recording.tips) < size:
         raise RecordingError(
-            f"the recording has {len(recording.tips)} rows (3 residuals each) for {size} "
-            "parameters: record more rows or fit fewer groups"
+            f"the recording has {len(recording.tips)} rows for {size} parameters: "
+            "record more rows or fit fewer groups"
         )
     began = time.perf_counter()
     model = _grid_start(start, recording, groups, robust_scale_mm)
