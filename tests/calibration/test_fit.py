@@ -115,3 +115,29 @@ def test_a_robot_without_actuation_is_refused():
     rng = np.random.default_rng(1)
     with pytest.raises(RobotError, match="actuation"):
         calibrate(bare, recording(true_model(rng), pulls(rng, 40), NOISE_MM, rng))
+
+
+def test_hysteresis_is_fitted_after_the_rest():
+    """A robot with friction: the second stage halves the error the frictionless fit leaves.
+
+    It does not reach the noise level (a local minimum: the gaps come out 0.030 / 0.026 /
+    0.018 rad for 0.03 / 0.02 / 0.04; docs/calibration.md), but it keeps the first stage's
+    values meaningful: the tendon angles stay those of the truth.
+    """
+    rng = np.random.default_rng(12)
+    truth = true_model(rng).replace(hysteresis=np.array([0.03, 0.02, 0.04]))
+    train = recording(truth, pulls(rng, 200), NOISE_MM, rng)
+    start = TendonModel.from_robot(nominal_robot()).replace(
+        distance=truth.distance, stiffness=truth.stiffness
+    )
+    groups = ("frame", "offset", "deviation", "slack")
+    without = fit_model(start, train, groups)
+    fit = fit_model(start, train, (*groups, "hysteresis"))
+    rmse = [
+        tip_errors(f.model.predict(train.positions).tips, train).rmse_mm for f in (without, fit)
+    ]
+    assert rmse[1] < 0.6 * rmse[0]
+    values = {v.name: v for v in fit.values}
+    assert all(values[f"seg{i}_hysteresis"].value > 0.01 for i in (1, 2, 3))
+    spacing = truth.angles[4] - truth.angles[3] - 2 * math.pi / 3
+    assert abs(values["seg2_tendon2_deviation"].value - spacing) < 0.02

@@ -294,22 +294,23 @@ def fit_model(
             "record more rows or fit fewer groups"
         )
     began = time.perf_counter()
-    model = _grid_start(start, recording, groups, robust_scale_mm)
+    grid = _grid_start(start, recording, groups, robust_scale_mm)
     evaluations = 0
-    # hysteresis makes the problem depend on the row order: fit it last, from the rest
+    # hysteresis makes the problem depend on the row order: fit it last, from the rest (its
+    # block comes last, so the first stage's solution starts the second)
     stages = [tuple(g for g in groups if g != "hysteresis")]
     if "hysteresis" in groups:
         stages.append(groups)
+    solved = np.empty(0)
     for stage in stages:
-        blocks = _blocks(model, stage, names)
+        blocks = _blocks(grid, stage, names)
         x0 = np.concatenate([b.start for b in blocks])
+        x0[: solved.size] = solved
         lower = np.concatenate([np.full(len(b.names), b.lower) for b in blocks])
         upper = np.concatenate([np.full(len(b.names), b.upper) for b in blocks])
-        x0 = np.clip(x0, lower, upper)
-        base = model
         solution = least_squares(
-            lambda x, b=blocks, m=base: _residuals(_apply(x, b, m), recording),
-            x0,
+            lambda x, b=blocks: _residuals(_apply(x, b, grid), recording),
+            np.clip(x0, lower, upper),
             bounds=(lower, upper),
             loss="soft_l1",
             f_scale=robust_scale_mm,
@@ -317,7 +318,8 @@ def fit_model(
             max_nfev=max_evaluations,
         )
         evaluations += solution.nfev * (1 + x0.size)
-        model = _apply(solution.x, blocks, base)
+        solved = solution.x
+    model = _apply(solved, blocks, grid)
     values = _uncertainties(solution, blocks, robust_scale_mm)
     return Fit(
         model, groups, values, float(solution.cost), evaluations, time.perf_counter() - began
