@@ -405,7 +405,13 @@ class Robot:
             raise RobotError("segments must be Segment objects")
         object.__setattr__(self, "segments", segments)
         if self.calibration is not None and not isinstance(self.calibration, Calibration):
-            table = _table(self.calibration, "calibration", _CALIBRATION_KEYS, set())
+            table = self.calibration
+            unknown = set(table) - set(_CALIBRATION_KEYS) if isinstance(table, Mapping) else None
+            if unknown is None or unknown:
+                raise RobotError(
+                    f"[calibration] must be a table with keys among {', '.join(_CALIBRATION_KEYS)}"
+                    f", got {sorted(unknown) if unknown else table!r}"
+                )
             object.__setattr__(self, "calibration", Calibration(**table))
         if len({s.calibration is None for s in segments}) > 1:
             raise RobotError("[segment.calibration] must be given for every segment or none")
