@@ -37,8 +37,8 @@ from contiplan.kinematics.robot import Calibration, Robot
 
 GROUPS = ("frame", "marker", "offset", "deviation", "distance", "slack", "stiffness", "hysteresis")
 # Chosen by the ablation on the shared three-segment robot (docs/calibration.md): the marker
-# offset and hysteresis lowered the training error but raised the validation error, so they are
-# not fitted by default (the others lowered it, or left it within 0.1 mm).
+# offset raised the validation error, hysteresis left it within the spread of fits at twice the
+# fit time; the others lowered it, or left it within 0.1 mm at no cost.
 DEFAULT_GROUPS = ("frame", "offset", "deviation", "distance", "slack", "stiffness")
 _GRID = 12  # angles tried per grid coordinate (30 degrees apart)
 _HYSTERESIS_START, _HYSTERESIS_MAX = 0.005, 0.2  # rad
