@@ -370,9 +370,12 @@ def _cases() -> Iterator[tuple[str, list[str]]]:
     for iv in ("1e308,0,0", "0,1e308,0", "0,0,-1e308", "nan,0,0", "1,2", "abc", "-1,0,0", ""):
         yield f"iv-{iv or 'empty'}", [*TRACK[:5], f"--iv={iv}", "--path", PATH, "--out",
                                       "{d}/new.json"]  # fmt: skip
-    for param in ("iv=abc", "iv=123", "iv=1,2,3"):
+    # --param iv=a,b,c gives an IV like --iv does; bad ones are refused the same way
+    for param in ("iv=abc", "iv=123", "iv=1e308,0,0", "iv=nan,0,0", "iv=true"):
         yield f"param-{param}", [*TRACK[:5], "--path", PATH, "--param", param, "--out",
                                  "{d}/new.json"]  # fmt: skip
+    yield "param-iv-and-iv", [*TRACK[:5], "--iv", "0,0,0", "--path", PATH, "--param", "iv=1,2,3",
+                              "--out", "{d}/new.json"]  # fmt: skip
     # robots
     for name in ("ints", "string", "table", "value", "huge", "inf", "order", "none", "many",
                  "syntax", "deep", "unknown", "binary"):  # fmt: skip

@@ -202,6 +202,66 @@ def _plot_trajectory(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_recordings(
+    args: argparse.Namespace, names: Sequence[str], *paths: str | None, tips: bool
+):
+    from contiplan.calibration import read_recording
+    from contiplan.calibration.recording import parse_columns
+
+    columns = parse_columns(args.columns or "")
+    flip = [f.strip() for f in (args.flip or "").split(",") if f.strip()]
+    return [
+        None if p is None else read_recording(p, names, columns=columns, flip=flip, tips=tips)
+        for p in paths
+    ]
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from contiplan.actuators import ActuatorMap
+    from contiplan.calibration import calibrate, parse_groups, plot_calibration, report_dict
+    from contiplan.calibration.model import TendonModel
+    from contiplan.calibration.report import calibrated_toml, check_figure_file, summary
+    from contiplan.io import atomic_write_text, write_json
+    from contiplan.kinematics.robot import load_robot
+
+    for out, what in ((args.out, "robot file"), (args.report, "report"), (args.plot, "figure")):
+        if out is not None:
+            check_output_file(out, what)
+    robot = load_robot(args.robot)
+    names = ActuatorMap.from_robot(robot).names
+    TendonModel.from_robot(robot)  # a robot the model cannot describe fails before reading
+    groups = parse_groups(args.groups)
+    train, validation = _read_recordings(args, names, args.data, args.validate, tips=True)
+    if args.plot is not None:
+        check_figure_file(args.plot)
+    result = calibrate(
+        robot, train, validation=validation, groups=groups, ablation=not args.no_ablation
+    )
+    if args.plot is not None:
+        plot_calibration(result, train, validation, args.plot)
+    if args.report is not None:
+        sources = {"robot": args.robot, "train": args.data, "validation": args.validate}
+        write_json(args.report, report_dict(result, sources))
+    atomic_write_text(args.out, calibrated_toml(result, args.data))
+    print(f"{summary(result)}\nwrote {args.out}")
+    return 0
+
+
+def _cmd_forward(args: argparse.Namespace) -> int:
+    from contiplan.actuators import ActuatorMap
+    from contiplan.calibration import predict, write_tips
+    from contiplan.kinematics.robot import load_robot
+
+    check_output_file(args.out, "tips file")
+    robot = load_robot(args.robot)
+    names = ActuatorMap.from_robot(robot).names
+    (recording,) = _read_recordings(args, names, args.actuators, tips=False)
+    prediction = predict(robot, recording.positions)
+    write_tips(args.out, recording, prediction.tips, prediction.joints if args.joints else None)
+    print(f"{robot.name}: {len(recording.time_s)} rows; wrote {args.out}")
+    return 0
+
+
 def _cmd_trajectory(args: argparse.Namespace) -> int:
     from contiplan.export import write_trajectory
     from contiplan.export.files import check_suffix
@@ -411,6 +471,41 @@ def build_parser() -> argparse.ArgumentParser:
         "--rate", type=float, default=100.0, help="samples per second (default 100)"
     )
     trajectory.set_defaults(func=_cmd_trajectory)
+
+    recording_help = {
+        "--columns": "rename recording columns first, OLD=NEW,OLD=NEW",
+        "--flip": "comma-separated columns whose sign is flipped (after renaming); "
+        "'actuators' flips every actuator column",
+    }
+    calibrate = commands.add_parser(
+        "calibrate", help="fit the robot's model to recorded actuator positions and tips"
+    )
+    calibrate.add_argument("--robot", required=True, help="nominal robot TOML with actuation")
+    calibrate.add_argument("--data", required=True, help="training recording CSV")
+    calibrate.add_argument("--out", required=True, help="calibrated robot TOML to write")
+    calibrate.add_argument("--validate", help="recording CSV to evaluate on (never fitted)")
+    calibrate.add_argument("--report", help="contiplan.calibration/1 JSON report to write")
+    calibrate.add_argument("--plot", help="figure to write: .png, .svg, .pdf or .jpg")
+    calibrate.add_argument(
+        "--groups",
+        help="parameter groups to fit, comma-separated, or 'all' (default: frame, "
+        "offset, deviation, distance, slack, stiffness; see docs/calibration.md)",
+    )
+    calibrate.add_argument(
+        "--no-ablation", action="store_true", help="skip the per-group refits of the report"
+    )
+    forward = commands.add_parser(
+        "forward", help="predicted tips of a recording's actuator positions, row by row"
+    )
+    forward.add_argument("--robot", required=True, help="robot TOML (calibrated or nominal)")
+    forward.add_argument("--actuators", required=True, help="recording CSV (tips optional)")
+    forward.add_argument("--out", required=True, help="CSV of predicted tips to write")
+    forward.add_argument("--joints", action="store_true", help="add the joint points p0..pn")
+    for command in (calibrate, forward):
+        for option, text in recording_help.items():
+            command.add_argument(option, help=text)
+    calibrate.set_defaults(func=_cmd_calibrate)
+    forward.set_defaults(func=_cmd_forward)
 
     animate = commands.add_parser("animate", help="animation of a run (.gif, or .mp4 with ffmpeg)")
     animate.add_argument("result", help="result JSON file (contiplan.track/1)")

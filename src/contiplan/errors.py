@@ -83,3 +83,7 @@ class ModelError(FileFormatError):
 
 class ServingError(ContiplanError):
     """A steering server answered an error (the message is its error line) or did not answer."""
+
+
+class RecordingError(FileFormatError):
+    """A recording CSV has missing, unknown or malformed columns, or too few rows."""
