@@ -11,54 +11,13 @@ import numpy as np
 from numba import njit
 
 from contiplan.kinematics.pcc import backbone_kernel, backbone_points, joint_points
+from contiplan.paths.polyline import (
+    max_distance_kernel,
+    # planners/_refine_track.py imports it from here until it uses the polyline kernels
+    segment_residual_kernel,  # noqa: F401
+)
 
 SAMPLES_PER_SEGMENT = 20
-
-
-@njit(cache=True, inline="always")
-def segment_residual_kernel(px, py, pz, vertices, v):
-    """Nearest point of the edge ``vertices[v] -> vertices[v + 1]`` to the point ``(px, py, pz)``.
-
-    Returns:
-        ``(dist2, ex, ey, ez)``: the squared distance (mm^2) and the residual, the point minus
-        its projection onto the edge (clamped to the end points), mm.
-    """
-    ax, ay, az = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-    dx, dy, dz = vertices[v + 1, 0] - ax, vertices[v + 1, 1] - ay, vertices[v + 1, 2] - az
-    qx, qy, qz = px - ax, py - ay, pz - az
-    dd = dx * dx + dy * dy + dz * dz
-    t = 0.0
-    if dd > 0.0:
-        t = (qx * dx + qy * dy + qz * dz) / dd
-        t = min(1.0, max(0.0, t))
-    ex, ey, ez = qx - t * dx, qy - t * dy, qz - t * dz
-    return ex * ex + ey * ey + ez * ez, ex, ey, ez
-
-
-@njit(cache=True)
-def point_polyline_distance_kernel(point, vertices, count):
-    """Distance (mm) from ``point`` (3,) to the polyline of the first ``count`` ``vertices``."""
-    best = np.inf
-    px, py, pz = point[0], point[1], point[2]
-    for v in range(count - 1):
-        dist2 = segment_residual_kernel(px, py, pz, vertices, v)[0]
-        if dist2 < best:
-            best = dist2
-    if count == 1:
-        qx, qy, qz = px - vertices[0, 0], py - vertices[0, 1], pz - vertices[0, 2]
-        best = qx * qx + qy * qy + qz * qz
-    return np.sqrt(best)
-
-
-@njit(cache=True)
-def deviation_kernel(samples, vertices, count):
-    """``max_s dist(samples[s], polyline(vertices[:count]))``, mm."""
-    worst = 0.0
-    for s in range(samples.shape[0]):
-        d = point_polyline_distance_kernel(samples[s], vertices, count)
-        if d > worst:
-            worst = d
-    return worst
 
 
 @njit(cache=True)
@@ -68,7 +27,7 @@ def run_deviations_kernel(configs, track, initial_count, samples_per_segment, ou
     samples = np.empty((n * samples_per_segment, 3))
     for k in range(1, configs.shape[0]):
         backbone_kernel(configs[k], samples_per_segment, samples)
-        out[k - 1] = deviation_kernel(samples, track, initial_count + k)
+        out[k - 1] = max_distance_kernel(samples, track, initial_count + k)
 
 
 def reference_track(
@@ -115,7 +74,7 @@ def step_deviation(
     """Deviation ``d_k`` (mm) of one configuration (3n,) from ``Gamma_k`` given ``Q_1..Q_k``."""
     track, _ = reference_track(initial_config, track_points, samples_per_segment)
     samples = backbone_points(config, samples_per_segment)
-    return float(deviation_kernel(samples, track, len(track)))
+    return float(max_distance_kernel(samples, track, len(track)))
 
 
 def tip_errors(configs: np.ndarray, path_points: np.ndarray) -> np.ndarray:

@@ -2,103 +2,173 @@
 
 :func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), the
 same number as ``PAHF(robot, iv).track(path).error_mm``, but without building a result: the
-deviation is folded into the run and only its maximum is kept. That allows an exact shortcut:
-a backbone sample that lies within the running maximum of some edge of ``Gamma_k`` cannot raise
-the maximum, so its search stops at that edge (a Hausdorff-style early exit). The samples that
-can raise the maximum are measured against every edge, with the same arithmetic as
-:func:`contiplan.metrics.deviation_kernel`, so the result is bitwise the same.
+deviation is folded into the run and only its running maximum ``w`` is kept. That allows exact
+shortcuts, none of which changes a bit of the result (it is the largest of the squared distances
+that exceed ``w``, each computed exactly as :mod:`contiplan.metrics` does):
+
+- a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum, so
+  its search stops at that edge (:func:`contiplan.paths.polyline.nearest_within_kernel`: the
+  previous sample's edge first, then chunks whose bounding sphere is near enough);
+- the body is a curve parametrised by arc length, so two samples ``a`` mm apart along it are at
+  most ``a`` mm apart in space: a sample at distance ``d < w`` of ``Gamma_k`` proves that every
+  sample within ``w - d`` of it along the body is nearer than ``w`` too, and those samples are
+  never computed (less a margin of :data:`COVER_MARGIN_MM`, far above the round-off of the
+  positions, so a skipped sample is one the exact metric would not count either);
+- PAHF's step leaves the frames at the joints, which are the ones the backbone is built from.
 
 A run whose tip misses a path point (a length or bending limit) has infinite error.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from contiplan.kinematics.pcc import backbone_kernel, forward_kinematics_kernel
+from contiplan.kinematics.pcc import arc_coefficients_kernel, forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track, segment_residual_kernel
+from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.paths.path import Path
+from contiplan.paths.polyline import (
+    Polyline,
+    nearest_in_chunks_kernel,
+    polyline,
+    window_nearest_kernel,
+)
 from contiplan.planners.base import Planner
 from contiplan.planners.pahf import check_iv, pahf_step_kernel
 
 TIP_TOLERANCE_MM = Planner.tip_tolerance_mm
 
+# A sample is skipped only when the bound leaves this much room (mm): positions are exact to
+# ~1e-12 mm on bodies of a few hundred mm, so the exact metric would not count it either.
+COVER_MARGIN_MM = 1e-9
+
+
+class PathTrack(NamedTuple):
+    """A path and the track ``Gamma_p`` its runs are measured against.
+
+    Attributes:
+        points: ``Q_1..Q_p`` (p, 3), mm.
+        line: ``Gamma_p`` with its chunk spheres; ``Gamma_k`` is its first
+            ``initial_count + k`` vertices.
+        initial_count: Vertices of the initial backbone part.
+    """
+
+    points: np.ndarray
+    line: Polyline
+    initial_count: int
+
+
+class Limits(NamedTuple):
+    """Segment limits (n,) each: ``length_min``, ``length_max`` (mm), ``theta_max`` (rad)."""
+
+    length_min: np.ndarray
+    length_max: np.ndarray
+    theta_max: np.ndarray
+
+
+class RunState(NamedTuple):
+    """Work arrays of one run (n segments, m samples a segment): PAHF's state, the metric's."""
+
+    config: np.ndarray  # (3n,)
+    joints: np.ndarray  # (n + 1, 3)
+    frames: np.ndarray  # (n + 1, 3, 3)
+    targets: np.ndarray  # (n + 1, 3)
+    limit_flags: np.ndarray  # (n,) int64
+    candidates: np.ndarray  # (n m, 4): samples [x, y, z, upper bound of dist^2] the bound
+    # leaves above the running maximum
+    candidate_edges: np.ndarray  # (n m,) int64: the edges of those bounds
+
 
 @njit(cache=True)
-def running_deviation_kernel(samples, vertices, count, worst, hint):
-    """``max(worst, d)`` with ``d`` the deviation of ``samples`` from ``vertices[:count]``.
+def body_running_max_kernel(state, m, line, count, worst2):
+    """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body in ``state`` from ``Gamma_k``.
 
-    ``hint`` (1,) holds the edge to try first and is updated; ``count >= 2``.
+    ``Gamma_k`` is ``line.vertices[:count]``; the body is sampled as
+    :func:`contiplan.kinematics.pcc.backbone_kernel` does (``m`` samples a segment, the same
+    arithmetic on the frames PAHF left in ``state``), skipping the samples the arc-length bound
+    settles (module docstring). The base sample lies on ``Gamma_k`` and is skipped too.
     """
-    edges = count - 1
-    worst2 = worst * worst
-    for s in range(samples.shape[0]):
-        px, py, pz = samples[s, 0], samples[s, 1], samples[s, 2]
-        start = min(hint[0], edges - 1)
-        best = np.inf
-        best_edge = start
-        covered = False
-        # From the hint forwards, then backwards: samples run base to tip like the track.
-        for offset in range(edges):
-            # offsets past the end walk back from start - 1 down to edge 0
-            v = start + offset if start + offset < edges else edges - 1 - offset
-            dist2 = segment_residual_kernel(px, py, pz, vertices, v)[0]
-            if dist2 < best:
-                best = dist2
-                best_edge = v
-            if dist2 <= worst2:
-                covered = True
-                break
-        hint[0] = best_edge
-        if not covered and best > worst2:
-            worst2 = best
+    config, joints, frames = state.config, state.joints, state.frames
+    candidates, candidate_edges = state.candidates, state.candidate_edges
+    n = config.shape[0] // 3
+    worst = np.sqrt(worst2)
+    reach = worst - COVER_MARGIN_MM  # arc length (mm) up to which samples are settled
+    arc0 = 0.0  # arc length at the segment's base, mm
+    edge = 0  # the nearest edge of the last sample bounded
+    found = 0
+    for i in range(n):
+        length, phi, theta = config[i], config[n + i], config[2 * n + i]
+        cp, sp = np.cos(phi), np.sin(phi)
+        origin, rotation = joints[i], frames[i]
+        for j in range(1, m):
+            u = j / (m - 1)
+            arc = arc0 + length * u
+            if arc <= reach:
+                continue
+            # the sample, as segment_local_kernel and backbone_kernel compute it
+            length_u, theta_u = length * u, theta * u
+            sinc, cosc = arc_coefficients_kernel(theta_u)
+            lx, ly, lz = length_u * cp * cosc, length_u * sp * cosc, length_u * sinc
+            px = origin[0] + rotation[0, 0] * lx + rotation[0, 1] * ly + rotation[0, 2] * lz
+            py = origin[1] + rotation[1, 0] * lx + rotation[1, 1] * ly + rotation[1, 2] * lz
+            pz = origin[2] + rotation[2, 0] * lx + rotation[2, 1] * ly + rotation[2, 2] * lz
+            upper, edge = window_nearest_kernel(px, py, pz, line.vertices, count, edge)
+            if upper <= worst2:
+                reach = arc + worst - np.sqrt(upper) - COVER_MARGIN_MM
+            else:
+                candidates[found, 0], candidates[found, 1], candidates[found, 2] = px, py, pz
+                candidates[found, 3] = upper
+                candidate_edges[found] = edge
+                found += 1
+        arc0 += length
+    # The candidates exactly, largest bound first, until no bound exceeds the maximum.
+    for _ in range(found):
+        top = 0
+        for c in range(1, found):
+            if candidates[c, 3] > candidates[top, 3]:
+                top = c
+        upper = candidates[top, 3]
+        if upper <= worst2:
+            break
+        candidates[top, 3] = -1.0
+        exact = nearest_in_chunks_kernel(candidates[top, 0], candidates[top, 1],
+                                         candidates[top, 2], line, count, upper,
+                                         candidate_edges[top], worst2)[0]  # fmt: skip
+        worst2 = max(worst2, exact)
+    return worst2
+
+
+@njit(cache=True)
+def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state):
+    """``Error_path`` (mm) of one PAHF run with ``iv`` (3,) along ``track``; inf on a miss."""
+    config, joints, frames = state.config, state.joints, state.frames
+    config[:] = initial_config
+    forward_kinematics_kernel(config, joints, frames)
+    worst2 = 0.0
+    for k in range(track.points.shape[0]):
+        tip_error = pahf_step_kernel(
+            joints, frames, config, track.points[k], iv[0], iv[1], iv[2], limits.length_min,
+            limits.length_max, limits.theta_max, state.targets, state.limit_flags,
+        )  # fmt: skip
+        if not tip_error <= tip_tolerance:
+            return np.inf
+        worst2 = body_running_max_kernel(state, m, track.line, track.initial_count + k + 1,
+                                         worst2)  # fmt: skip
     return np.sqrt(worst2)
 
 
 @njit(cache=True)
-def path_error_kernel(points, track, initial_count, initial_config, length_min, length_max,
-                      theta_max, k_l, theta_rot, theta_y, samples_per_segment, tip_tolerance,
-                      config, joints, frames, targets, limits, samples, hint):  # fmt: skip
-    """``Error_path`` (mm) of one PAHF run, inf when the tip misses a point.
-
-    ``points`` (p, 3) are ``Q_1..Q_p``; ``track`` (initial_count + p, 3) the vertices of
-    ``Gamma_p``; the remaining arrays are work space of the shapes PAHF uses.
-    """
-    config[:] = initial_config
-    forward_kinematics_kernel(config, joints, frames)
-    hint[0] = 0
-    worst = 0.0
-    for k in range(points.shape[0]):
-        tip_error = pahf_step_kernel(
-            joints, frames, config, points[k], k_l, theta_rot, theta_y,
-            length_min, length_max, theta_max, targets, limits,
-        )  # fmt: skip
-        if not tip_error <= tip_tolerance:
-            return np.inf
-        backbone_kernel(config, samples_per_segment, samples)
-        worst = running_deviation_kernel(samples, track, initial_count + k + 1, worst, hint)
-    return worst
-
-
-@njit(cache=True)
-def grid_errors_kernel(points, track, initial_count, initial_config, length_min, length_max,
-                       theta_max, ivs, samples_per_segment, tip_tolerance, out):  # fmt: skip
+def grid_errors_kernel(track, initial_config, limits, ivs, m, tip_tolerance, out):
     """``Error_path`` of every IV row of ``ivs`` (g, 3) into ``out`` (g,)."""
     n = initial_config.shape[0] // 3
-    config = np.empty(3 * n)
-    joints = np.empty((n + 1, 3))
-    frames = np.empty((n + 1, 3, 3))
-    targets = np.empty((n + 1, 3))
-    limits = np.zeros(n, dtype=np.int64)
-    samples = np.empty((n * samples_per_segment, 3))
-    hint = np.zeros(1, dtype=np.int64)
+    state = RunState(np.empty(3 * n), np.empty((n + 1, 3)), np.empty((n + 1, 3, 3)),
+                     np.empty((n + 1, 3)), np.zeros(n, dtype=np.int64), np.empty((n * m, 4)),
+                     np.empty(n * m, dtype=np.int64))  # fmt: skip
     for g in range(ivs.shape[0]):
-        out[g] = path_error_kernel(points, track, initial_count, initial_config, length_min,
-                                   length_max, theta_max, ivs[g, 0], ivs[g, 1], ivs[g, 2],
-                                   samples_per_segment, tip_tolerance, config, joints, frames,
-                                   targets, limits, samples, hint)  # fmt: skip
+        out[g] = path_error_kernel(track, initial_config, limits, ivs[g], m, tip_tolerance, state)
 
 
 def grid_errors(
@@ -123,12 +193,11 @@ def grid_errors(
         check_iv(row)
     initial = robot.initial_config()
     points = np.ascontiguousarray(path.points, dtype=float)
-    track, initial_count = reference_track(initial, points, samples_per_segment)
+    vertices, initial_count = reference_track(initial, points, samples_per_segment)
+    track = PathTrack(points, polyline(vertices), initial_count)
+    limits = Limits(robot.length_min, robot.length_max, robot.theta_max)
     out = np.empty(len(ivs))
-    grid_errors_kernel(
-        points, np.ascontiguousarray(track), initial_count, initial, robot.length_min,
-        robot.length_max, robot.theta_max, ivs, samples_per_segment, TIP_TOLERANCE_MM, out,
-    )  # fmt: skip
+    grid_errors_kernel(track, initial, limits, ivs, samples_per_segment, TIP_TOLERANCE_MM, out)
     return out
 
 

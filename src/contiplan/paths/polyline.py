@@ -29,6 +29,9 @@ from numba import njit
 # Edges a chunk: 8 keeps a sphere tight on a 2 mm track and the number of chunks small.
 CHUNK = 8
 
+# Edges past the hint that nearest_within_kernel tries before searching by chunks.
+_AHEAD = 3
+
 # Sphere radii are widened by this (relative, then absolute in mm) so that round-off in the
 # skip test can never drop a chunk holding a nearer edge: ~1e-16 relative errors, mm scales.
 _RADIUS_SLACK = 1e-12
@@ -254,26 +257,46 @@ def bounded_max_kernel(points, line, count, bound2):
     return worst
 
 
+@njit(cache=True, inline="always")
+def window_nearest_kernel(px, py, pz, vertices, count, edge):
+    """Nearest of the edge ``edge`` and the :data:`_AHEAD` after it (count >= 2).
+
+    An upper bound of the point's distance: a body's next sample is usually a few edges further
+    along the track than the previous one. Returns ``(dist2, edge)``, mm^2.
+    """
+    edge = min(edge, count - 2)
+    best = segment_residual_kernel(px, py, pz, vertices, edge)[0]
+    for v in range(edge + 1, min(count - 1, edge + 1 + _AHEAD)):
+        e2 = segment_residual_kernel(px, py, pz, vertices, v)[0]
+        if e2 < best:
+            best, edge = e2, v
+    return best, edge
+
+
+@njit(cache=True, inline="always")
+def nearest_within_kernel(px, py, pz, line, count, worst2, hint):
+    """Squared distance (mm^2) of a point to ``line.vertices[:count]`` (count >= 2), or less.
+
+    Exact when above ``worst2``; otherwise an edge's distance within ``sqrt(worst2)``
+    (:func:`window_nearest_kernel` from the hint, then by chunks), which settles that the point
+    is no farther. ``hint`` (1,) holds the edge to start from and gets the edge found.
+    """
+    best, edge = window_nearest_kernel(px, py, pz, line.vertices, count, hint[0])
+    if best > worst2:
+        best, edge = nearest_in_chunks_kernel(px, py, pz, line, count, best, edge, worst2)
+    hint[0] = edge
+    return best
+
+
 @njit(cache=True)
 def running_max_kernel(points, line, count, worst2, hint):
     """``max(worst2, max_s dist(points[s], line.vertices[:count])^2)`` (mm^2), count >= 2.
 
-    Only points farther than ``sqrt(worst2)`` need an exact distance; one nearer is settled by
-    the first edge found within it. ``hint`` (1,) holds the edge to try first (the previous
-    point's nearest) and is updated.
+    Only points farther than ``sqrt(worst2)`` need their exact distance
+    (:func:`nearest_within_kernel`); ``hint`` (1,) is its edge hint.
     """
     for s in range(points.shape[0]):
-        worst2 = running_max_point_kernel(points[s, 0], points[s, 1], points[s, 2], line, count,
-                                          worst2, hint)  # fmt: skip
+        best = nearest_within_kernel(points[s, 0], points[s, 1], points[s, 2], line, count,
+                                     worst2, hint)  # fmt: skip
+        worst2 = max(worst2, best)
     return worst2
-
-
-@njit(cache=True, inline="always")
-def running_max_point_kernel(px, py, pz, line, count, worst2, hint):
-    """:func:`running_max_kernel` for one point ``(px, py, pz)``."""
-    edge = min(hint[0], count - 2)
-    best = segment_residual_kernel(px, py, pz, line.vertices, edge)[0]
-    if best > worst2:
-        best, edge = nearest_in_chunks_kernel(px, py, pz, line, count, best, edge, worst2)
-    hint[0] = edge
-    return max(worst2, best)

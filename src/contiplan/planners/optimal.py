@@ -40,13 +40,12 @@ from contiplan.kinematics.curvature import (
 )
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
+from contiplan.paths.polyline import nearest_points_chunked_kernel
 from contiplan.planners.base import Planner, StepResult
 from contiplan.planners.objective import (
     BEND_LEVER_MM,
-    CHUNK_EDGES,
     StepReference,
     initial_backbone,
-    nearest_residuals_chunked_kernel,
     project_tip_kernel,
     step_reference,
 )
@@ -106,9 +105,7 @@ class _StepProblem:
         q = np.ascontiguousarray(z[:-1] * self.scale)
         backbone_jacobian_kernel(q, self.m, self.samples, self.jacobian)
         ref = self.reference
-        nearest_residuals_chunked_kernel(self.samples, ref.vertices, ref.count, ref.centers,
-                                         ref.radii, CHUNK_EDGES, self.dist2,
-                                         self.residuals)  # fmt: skip
+        nearest_points_chunked_kernel(self.samples, ref.line, ref.count, self.dist2, self.residuals)
         self._key = key
 
     # --- functions of z for SLSQP -------------------------------------------------------------

@@ -32,10 +32,9 @@ from contiplan.kinematics.curvature import curvature_from_config
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
+from contiplan.paths.polyline import Polyline, bounded_max_kernel
 from contiplan.planners.base import Planner, StepResult
 from contiplan.planners.objective import (
-    CHUNK_EDGES,
-    bounded_deviation_kernel,
     initial_backbone,
     project_tip_kernel,
     step_reference,
@@ -78,7 +77,7 @@ def _score(x, previous, n, target, length_min, length_max, theta_max, vertices, 
     if miss > 1e-9:
         return _INFEASIBLE + miss
     backbone_kernel(config, m, samples)
-    return bounded_deviation_kernel(samples, vertices, count, centers, radii, CHUNK_EDGES, bound)
+    return bounded_max_kernel(samples, Polyline(vertices, centers, radii), count, bound * bound)
 
 
 @njit(cache=True)
@@ -105,7 +104,7 @@ def pso_step_kernel(previous, target, length_min, length_max, theta_max, vertice
         target: ``Q_k`` (3,).
         length_min, length_max, theta_max: Limits (n,).
         vertices, count: ``Gamma_k`` as ``vertices[:count]`` (count, 3).
-        centers, radii: Bounding spheres of its edge runs (:class:`StepReference`).
+        centers, radii: Its chunk spheres (:class:`contiplan.paths.polyline.Polyline`).
         m: Backbone samples per segment.
         positions: Initial particles (P, 3(n-1)); updated in place.
         velocities: Initial velocities (P, 3(n-1)); updated in place.
