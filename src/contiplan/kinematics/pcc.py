@@ -52,20 +52,26 @@ def segment_local_kernel(length, phi, theta, rotation, position):
 
 @njit(cache=True)
 def chain_step_kernel(frame_rotation, frame_origin, length, phi, theta, out_rotation, out_origin):
-    """Compose one segment onto a frame: writes the segment's end frame to the ``out_*`` arrays."""
-    local_r = np.empty((3, 3))
-    local_p = np.empty(3)
-    segment_local_kernel(length, phi, theta, local_r, local_p)
+    """Compose one segment onto a frame: writes the segment's end frame to the ``out_*`` arrays.
+
+    The segment's local frame is :func:`segment_local_kernel`'s, in scalars (no work arrays:
+    this runs several times a planner step), with the same arithmetic in the same order.
+    """
+    cp, sp = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    sinc, cosc = arc_coefficients_kernel(theta)
+    r01 = cp * sp * (ct - 1.0)
+    r00, r02 = cp * cp * ct + sp * sp, cp * st
+    r10, r11, r12 = r01, sp * sp * ct + cp * cp, sp * st
+    r20, r21, r22 = -cp * st, -sp * st, ct
+    p0, p1, p2 = length * cp * cosc, length * sp * cosc, length * sinc
     for row in range(3):
-        acc = frame_origin[row]
-        for col in range(3):
-            acc += frame_rotation[row, col] * local_p[col]
-        out_origin[row] = acc
-        for col in range(3):
-            value = 0.0
-            for k in range(3):
-                value += frame_rotation[row, k] * local_r[k, col]
-            out_rotation[row, col] = value
+        a0, a1, a2 = frame_rotation[row, 0], frame_rotation[row, 1], frame_rotation[row, 2]
+        out_origin[row] = frame_origin[row] + a0 * p0 + a1 * p1 + a2 * p2
+        # 0.0 + first term, as a sum started at zero: keeps the sign of a zero entry
+        out_rotation[row, 0] = 0.0 + a0 * r00 + a1 * r10 + a2 * r20
+        out_rotation[row, 1] = 0.0 + a0 * r01 + a1 * r11 + a2 * r21
+        out_rotation[row, 2] = 0.0 + a0 * r02 + a1 * r12 + a2 * r22
 
 
 @njit(cache=True)
