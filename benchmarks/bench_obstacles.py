@@ -1,7 +1,7 @@
 """Benchmark: posture adjustment on random scenes that plain PAHF runs into (SPEC 6).
 
-Each scene comes from :func:`contiplan.obstacles.generate.random_blocking_case` on sim3: plain
-PAHF's body comes within ``safe_distance`` (5 mm) of one obstacle while every path point stays
+Each scene comes from :func:`contiplan.experiments.random_scenes.random_blocking_case` on sim3:
+plain PAHF's body comes within ``safe_distance`` (5 mm) of one obstacle while every path point stays
 at least ``safe_distance`` clear. Over the scenes it reports, for plain PAHF, PAHF with the
 posture adjustment and ``optimal`` with the clearance constraint (clearance >= 0 at its 20
 backbone samples a segment), the share
@@ -23,9 +23,9 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from contiplan.experiments.random_scenes import random_blocking_case
 from contiplan.experiments.tables import markdown_table
 from contiplan.kinematics.robot import load_robot
-from contiplan.obstacles.generate import random_blocking_case
 from contiplan.planners.optimal import Optimal
 from contiplan.planners.pahf import PAHF
 

@@ -1,4 +1,4 @@
-"""The shared step objective agrees with the metric of contiplan.metrics."""
+"""The shared step objective (on the polyline kernels) agrees with the metric."""
 
 from __future__ import annotations
 
@@ -6,16 +6,15 @@ import numpy as np
 import pytest
 
 from contiplan.kinematics.pcc import backbone_points, joint_points
-from contiplan.metrics import deviation_kernel, reference_track
+from contiplan.metrics import reference_track
 from contiplan.paths.path import Path
-from contiplan.planners.objective import (
-    CHUNK_EDGES,
-    bounded_deviation_kernel,
-    nearest_residuals_chunked_kernel,
-    nearest_residuals_kernel,
-    project_tip_kernel,
-    step_reference,
+from contiplan.paths.polyline import (
+    bounded_max_kernel,
+    max_distance_kernel,
+    nearest_points_chunked_kernel,
+    nearest_points_kernel,
 )
+from contiplan.planners.objective import project_tip_kernel, step_reference
 from contiplan.scenarios import SIM3_PATHS
 
 
@@ -37,9 +36,9 @@ def test_nearest_residuals_give_the_metric(sim3):
     for samples, ref in _random_cases(sim3, 50):
         dist2 = np.empty(len(samples))
         residuals = np.empty_like(samples)
-        nearest_residuals_kernel(samples, ref.vertices, ref.count, dist2, residuals)
-        exact = deviation_kernel(samples, ref.vertices, ref.count)
-        assert np.sqrt(dist2.max()) == pytest.approx(exact)
+        nearest_points_kernel(samples, ref.vertices, ref.count, dist2, residuals)
+        exact = max_distance_kernel(samples, ref.vertices, ref.count)
+        assert np.sqrt(dist2.max()) == exact
         np.testing.assert_allclose(np.linalg.norm(residuals, axis=1) ** 2, dist2, atol=1e-9)
 
 
@@ -47,12 +46,11 @@ def test_chunked_nearest_points_equal_the_brute_force(sim3):
     """Skipping edge runs by their bounding spheres changes no distance."""
     for samples, ref in _random_cases(sim3, 100, seed=5):
         expected = np.empty(len(samples))
-        nearest_residuals_kernel(samples, ref.vertices, ref.count, expected, np.empty_like(samples))
+        nearest_points_kernel(samples, ref.vertices, ref.count, expected, np.empty_like(samples))
         dist2 = np.empty(len(samples))
         residuals = np.empty_like(samples)
-        nearest_residuals_chunked_kernel(samples, ref.vertices, ref.count, ref.centers, ref.radii,
-                                         CHUNK_EDGES, dist2, residuals)  # fmt: skip
-        np.testing.assert_allclose(dist2, expected, rtol=1e-12, atol=1e-12)
+        nearest_points_chunked_kernel(samples, ref.line, ref.count, dist2, residuals)
+        np.testing.assert_array_equal(dist2, expected)
         np.testing.assert_allclose(np.linalg.norm(residuals, axis=1) ** 2, dist2, atol=1e-9)
 
 
@@ -60,17 +58,16 @@ def test_bounded_deviation_is_exact_below_the_bound(sim3):
     """The early-exit deviation equals the metric below its bound and exceeds the bound above."""
     rng = np.random.default_rng(4)
     for samples, ref in _random_cases(sim3, 200):
-        exact = deviation_kernel(samples, ref.vertices, ref.count)
+        exact = max_distance_kernel(samples, ref.vertices, ref.count)
 
         def bounded(bound, ref=ref, samples=samples):
-            return np.sqrt(bounded_deviation_kernel(samples, ref.vertices, ref.count, ref.centers,
-                                                    ref.radii, CHUNK_EDGES, bound))  # fmt: skip
+            return np.sqrt(bounded_max_kernel(samples, ref.line, ref.count, bound * bound))
 
-        assert bounded(np.inf) == pytest.approx(exact, rel=1e-12)
+        assert bounded(np.inf) == exact
         bound = rng.uniform(0.0, 2.0 * exact)
         value = bounded(bound)
         if exact <= bound:
-            assert value == pytest.approx(exact, rel=1e-12)
+            assert value == exact
         else:
             assert value > bound
 

@@ -14,6 +14,7 @@ from contiplan.metrics import deviations, step_deviation
 from contiplan.obstacles.clearance import body_clearance
 from contiplan.obstacles.scene import Scene, Sphere
 from contiplan.paths.path import Path
+from contiplan.paths.polyline import nearest_points_kernel
 from contiplan.planners._refine_kernels import (
     chain_kernel,
     inverse_spd_kernel,
@@ -26,7 +27,6 @@ from contiplan.planners._refine_track import (
     exact_max_kernel,
     local_nearest_kernel,
 )
-from contiplan.planners.objective import nearest_residuals_kernel
 from contiplan.planners.pahf import PAHF
 from contiplan.planners.pahf_refine import PAHFRefine
 from contiplan.planners.registry import make_planner
@@ -375,7 +375,7 @@ def test_nearest_search_matches_brute_force():
     samples = rng.uniform([-15, -15, -10], [15, 15, 200], (80, 3))
     brute = np.empty(80)
     residuals = np.empty((80, 3))
-    nearest_residuals_kernel(samples, track.vertices, track.count, brute, residuals)
+    nearest_points_kernel(samples, track.vertices, track.count, brute, residuals)
     hints = rng.integers(0, track.count - 1, 80)
     dist2 = np.empty(80)
     local_residuals = np.empty((80, 3))

@@ -7,6 +7,7 @@ import pytest
 from matplotlib.colors import to_rgb
 
 from contiplan.errors import InvalidInputError
+from contiplan.paths.polyline import nearest_points
 from contiplan.viz.figures import (
     OBSTACLE_COLOR,
     SEGMENT_COLORS,
@@ -15,7 +16,7 @@ from contiplan.viz.figures import (
     result_figure,
     snapshot_steps,
 )
-from contiplan.viz.geometry import deviation_ribbon, nearest_on_polyline
+from contiplan.viz.geometry import deviation_ribbon
 from contiplan.viz.run import load_run, run_from_dict, run_from_result
 
 
@@ -79,7 +80,10 @@ def test_figure_is_not_blank_and_draws_every_segment(plain_figure):
     quads = deviation_ribbon(run.body(k), run.track(k))
     middles = (quads[:, 0] + quads[:, 3]) / 2 * [1, 1, 0]
     lines = [run.body(s).reshape(-1, 3) for s in snapshot_steps(run)] + [run.track(k)]
-    clear = np.min([nearest_on_polyline(middles, line * [1, 1, 0])[1] for line in lines], axis=0)
+    clear = np.min(
+        [np.linalg.norm(nearest_points(middles, line * [1, 1, 0])[1], axis=1) for line in lines],
+        axis=0,
+    )
     assert clear.max() > 2.0
     inside = middles[np.argmax(clear), :2]
     r, g, b = _at(pixels, top, inside)

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
 from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 
 from contiplan.viz.geometry import (
     box_mesh,
     deviation_ribbon,
-    nearest_on_polyline,
     shape_mesh,
     shape_outline_xy,
     sphere_mesh,
@@ -21,22 +18,6 @@ from contiplan.viz.run import run_from_result
 from contiplan.viz.shapes import Capsule, Sphere
 
 coordinates = st.floats(-100, 100, allow_nan=False)
-
-
-@settings(max_examples=40, deadline=None)
-@given(
-    arrays(float, (5, 3), elements=coordinates),
-    arrays(float, (4, 3), elements=coordinates),
-)
-def test_nearest_point_matches_dense_sampling(points, vertices):
-    """The nearest distance equals a brute-force minimum over densely sampled edges (to 1e-2)."""
-    _, distance = nearest_on_polyline(points, vertices)
-    t = np.linspace(0, 1, 2001)[:, None, None]
-    dense = (vertices[:-1] + t * (vertices[1:] - vertices[:-1])).reshape(-1, 3)
-    brute = np.min(np.linalg.norm(points[:, None] - dense[None], axis=2), axis=1)
-    assert np.all(distance <= brute + 1e-9)
-    # Samples lie at most (edge length <= 350 mm) / 2000 / 2 from the true nearest point.
-    assert np.all(brute - distance <= 0.1)
 
 
 def test_ribbon_width_is_the_run_deviation(path3_result):

@@ -300,3 +300,24 @@ def running_max_kernel(points, line, count, worst2, hint):
                                      worst2, hint)  # fmt: skip
         worst2 = max(worst2, best)
     return worst2
+
+
+def nearest_points(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest point of a polyline to each of ``points``.
+
+    Args:
+        points: Query points, shape (s, 3), mm.
+        vertices: Polyline vertices, shape (v, 3), v >= 1, mm.
+
+    Returns:
+        ``(nearest, residual)``: the nearest polyline points and ``points - nearest``, both
+        (s, 3), mm (the distances are the residuals' norms).
+    """
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    vertices = np.ascontiguousarray(vertices, dtype=float).reshape(-1, 3)
+    if len(vertices) == 0:
+        raise ValueError("a polyline needs at least one vertex")
+    dist2 = np.empty(len(points))
+    residuals = np.empty((len(points), 3))
+    nearest_points_kernel(points, vertices, len(vertices), dist2, residuals)
+    return points - residuals, residuals

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from contiplan.planners.fabrik import (
+from contiplan.planners.iterative import (
     IterativeTipPlanner,
     backward_fit_kernel,
     restore_best_kernel,

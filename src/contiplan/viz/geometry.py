@@ -1,45 +1,18 @@
-"""Drawing geometry: nearest track points, the deviation ribbon, tube and obstacle meshes.
+"""Drawing geometry: the deviation ribbon, tube and obstacle meshes.
 
-Pure numpy, lengths in mm. Meshes are ``(vertices (v, 3), faces (f, 3) int)`` triangle lists
-with outward-facing counter-clockwise faces, shared by the figures and the 3D viewer.
+Lengths in mm; nearest track points come from :mod:`contiplan.paths.polyline`. Meshes are
+``(vertices (v, 3), faces (f, 3) int)`` triangle lists with outward-facing counter-clockwise
+faces, shared by the figures and the 3D viewer.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from contiplan.paths.polyline import nearest_points
 from contiplan.viz.shapes import Box, Capsule, Shape, Sphere
 
 Mesh = tuple[np.ndarray, np.ndarray]
-
-
-def nearest_on_polyline(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest point of a polyline to each of ``points``.
-
-    Args:
-        points: Query points, shape (s, 3), mm.
-        vertices: Polyline vertices, shape (v, 3), v >= 1, mm.
-
-    Returns:
-        ``(nearest, distance)``: shapes (s, 3) and (s,), mm.
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
-    if len(vertices) == 1:
-        nearest = np.repeat(vertices, len(points), axis=0)
-        return nearest, np.linalg.norm(points - nearest, axis=1)
-    start = vertices[:-1]
-    edge = vertices[1:] - start
-    length2 = np.einsum("ij,ij->i", edge, edge)
-    offset = points[:, None, :] - start[None, :, :]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("sij,ij->si", offset, edge) / length2
-    t = np.clip(np.nan_to_num(t, nan=0.0), 0.0, 1.0)
-    candidates = start[None, :, :] + t[:, :, None] * edge[None, :, :]
-    distance2 = np.sum((points[:, None, :] - candidates) ** 2, axis=2)
-    best = np.argmin(distance2, axis=1)
-    nearest = candidates[np.arange(len(points)), best]
-    return nearest, np.sqrt(distance2[np.arange(len(points)), best])
 
 
 def deviation_ribbon(body: np.ndarray, track: np.ndarray) -> np.ndarray:
@@ -57,7 +30,7 @@ def deviation_ribbon(body: np.ndarray, track: np.ndarray) -> np.ndarray:
         Quads, shape (s-1, 4, 3): ``[b_j, b_{j+1}, c_{j+1}, c_j]``.
     """
     samples = np.asarray(body, dtype=float).reshape(-1, 3)
-    nearest, _ = nearest_on_polyline(samples, track)
+    nearest, _ = nearest_points(samples, track)
     return np.stack([samples[:-1], samples[1:], nearest[1:], nearest[:-1]], axis=1)
 
 

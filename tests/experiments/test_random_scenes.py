@@ -1,19 +1,11 @@
-"""Tests of contiplan.obstacles.generate: random scenes that plain PAHF runs into."""
+"""Tests of contiplan.experiments.random_scenes: random scenes that plain PAHF runs into."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from contiplan.experiments.random_scenes import random_blocking_case
 from contiplan.obstacles.clearance import body_clearance, point_distances
-from contiplan.obstacles.generate import nearest_on_polyline, random_blocking_case
-
-
-def test_nearest_on_polyline_closed_form():
-    """Nearest points on an L-shaped polyline: interior feet and clamped ends."""
-    vertices = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0]])
-    points = np.array([[5.0, 3, 0], [12, 5, 1], [-3, -1, 0], [10, 14, 2]])
-    expected = np.array([[5.0, 0, 0], [10, 5, 0], [0, 0, 0], [10, 10, 0]])
-    np.testing.assert_allclose(nearest_on_polyline(points, vertices), expected)
 
 
 def test_cases_block_the_plain_run_but_not_the_path(sim3):

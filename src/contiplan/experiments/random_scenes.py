@@ -1,5 +1,7 @@
 """Random scenes that plain PAHF runs into while the path itself stays clear (benchmarks).
 
+An experiment, not part of the obstacle layer: it runs PAHF to place the obstacle.
+
 One case: a random two-segment PCC path that plain PAHF follows to the end; at a random later
 step, the body sample farthest from the track the head laid (``Gamma_k``) is taken, and one
 obstacle (sphere, capsule across the direction, or axis-aligned cube) is put on the far side of
@@ -28,6 +30,7 @@ from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.obstacles.clearance import body_clearance, point_distances
 from contiplan.obstacles.scene import Box, Capsule, Obstacle, Scene, Sphere
 from contiplan.paths.path import Path
+from contiplan.paths.polyline import nearest_points
 from contiplan.planners.base import TrackResult
 from contiplan.planners.pahf import DEFAULT_IV, PAHF
 
@@ -47,20 +50,6 @@ class BlockingCase:
     scene: Scene
     plain: TrackResult
     step: int
-
-
-def nearest_on_polyline(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Nearest point (p, 3) on the polyline ``vertices`` (v, 3) to each of ``points`` (p, 3)."""
-    a = vertices[:-1][None]  # (1, e, 3)
-    edge = (vertices[1:] - vertices[:-1])[None]
-    dd = np.einsum("pek,pek->pe", edge, edge)  # (1, e)
-    rel = points[:, None, :] - a  # (p, e, 3)
-    t = np.einsum("pek,qek->pe", rel, edge) / np.where(dd > 0, dd, 1.0)
-    t = np.where(dd > 0, np.clip(t, 0.0, 1.0), 0.0)
-    foot = a + t[..., None] * edge
-    dist = np.linalg.norm(points[:, None, :] - foot, axis=2)
-    best = np.argmin(dist, axis=1)
-    return foot[np.arange(len(points)), best]
 
 
 def random_path_params(robot: Robot, rng: np.random.Generator) -> np.ndarray:
@@ -118,8 +107,7 @@ def random_blocking_case(
         k = int(rng.integers(len(path) // 3, len(path))) + 1
         samples = backbone_points(plain.configs[k], SAMPLES_PER_SEGMENT)
         track, start = reference_track(plain.configs[0], path.points)
-        foot = nearest_on_polyline(samples, track[: start + k])
-        away = samples - foot
+        away = nearest_points(samples, track[: start + k])[1]
         deviation = np.linalg.norm(away, axis=1)
         s = int(np.argmax(deviation))
         if deviation[s] < 1.0:
