@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from contiplan.errors import FileFormatError
+from contiplan.obstacles.scene import Scene
 from contiplan.viz.shapes import (
     Box,
     Capsule,
@@ -64,3 +65,15 @@ def test_bounds_enclose_every_shape():
     lower, upper = shapes_bounds(shapes_from_scene(SCENE))
     np.testing.assert_allclose(lower, [-38.0, -33.0, 113.0])
     np.testing.assert_allclose(upper, [63.0, 36.0, 203.0])
+
+
+def test_a_scene_reads_back_as_its_own_obstacles():
+    """The drawings use the obstacle layer's model: a scene's entry in a result file reads back
+    to obstacles that make the same scene (names included)."""
+    scene = Scene(
+        (Sphere([0, 0, 150], 8, "post"), Capsule([0, 0, 0], [5, 0, 0], 2), Box([1, 2, 3], [4, 5, 6])),
+        safe_distance=5.0,
+        name="s",
+    )
+    shapes = shapes_from_scene(scene.to_dict())
+    assert Scene(shapes, scene.safe_distance, scene.name).to_dict() == scene.to_dict()

@@ -1,6 +1,7 @@
 """Obstacle scenes: spheres, capsules, axis-aligned boxes and triangle meshes (SPEC 6 and 8).
 
-Every obstacle is a frozen value object validated on construction; a :class:`Scene` holds them
+Every obstacle is a frozen value object validated on construction (the one obstacle model:
+the drawings in :mod:`contiplan.viz` use these classes too); a :class:`Scene` holds them
 with the ``safe_distance`` the posture adjustment keeps. Lengths in mm. A scene also packs its
 obstacles into flat arrays (:attr:`Scene.arrays`) for the compiled clearance kernels. They hold
 arrays, so they compare by identity; compare ``Scene.to_dict()`` for equal contents.
@@ -76,6 +77,11 @@ class Sphere:
         """Geometry for the kernel table: centre and radius."""
         return [*self.center, self.radius, 0.0, 0.0]
 
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
+        return self.center - self.radius, self.center + self.radius
+
 
 @dataclass(frozen=True, eq=False)
 class Capsule:
@@ -98,6 +104,11 @@ class Capsule:
         object.__setattr__(self, "b", check_point(self.b, f"{self.name}: b"))
         object.__setattr__(self, "radius", check_size(self.radius, f"{self.name}: radius"))
 
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
+        return np.minimum(self.a, self.b) - self.radius, np.maximum(self.a, self.b) + self.radius
+
 
 @dataclass(frozen=True, eq=False)
 class Box:
@@ -119,6 +130,11 @@ class Box:
         if np.any(size < 0):
             raise SceneError(f"{self.name}: size must be non-negative, got {size.tolist()} mm")
         object.__setattr__(self, "size", size)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
+        return self.center - self.size / 2, self.center + self.size / 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,6 +166,12 @@ class Mesh:
         triangles.setflags(write=False)
         object.__setattr__(self, "triangles", triangles)
         object.__setattr__(self, "solid", bool(self.solid))
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
+        flat = self.triangles.reshape(-1, 3)
+        return flat.min(axis=0), flat.max(axis=0)
 
 
 Primitive = Sphere | Capsule | Box

@@ -1,108 +1,30 @@
-"""Obstacle primitives as the drawing code sees them: spheres, capsules, axis-aligned boxes.
+"""Obstacle primitives for the drawings, read from the ``scene`` entry of a result file.
 
-The viewer and the figures draw a plain tuple of these; :func:`shapes_from_scene` builds it from
-the ``scene`` entry a result file may carry (SPEC 8's scene layout: ``[[sphere]]`` with
-``center``, ``radius``; ``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with
-``center``, ``size``), so hooking up another source of obstacles means producing that list.
-Lengths in mm.
+The viewer and the figures draw a plain tuple of the obstacle layer's own primitives
+(:class:`contiplan.obstacles.scene.Sphere`, ``Capsule``, ``Box``: one model, one set of
+validators); :func:`shapes_from_scene` builds it from the ``scene`` entry a result file may
+carry (SPEC 8's scene layout: ``[[sphere]]`` with ``center``, ``radius``; ``[[capsule]]`` with
+``a``, ``b``, ``radius``; ``[[box]]`` with ``center``, ``size``), so hooking up another source
+of obstacles means producing that list (``Scene.obstacles`` less its meshes). Lengths in mm.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from contiplan.errors import FileFormatError
+from contiplan.errors import FileFormatError, SceneError
+from contiplan.obstacles.scene import Box, Capsule, Primitive, Sphere
 
-
-def _vector(value: object, what: str) -> np.ndarray:
-    try:
-        vector = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise FileFormatError(f"{what} must be three numbers, got {value!r}") from None
-    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
-        raise FileFormatError(f"{what} must be three finite numbers, got {value!r}")
-    vector.setflags(write=False)
-    return vector
-
-
-def _length(value: object, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise FileFormatError(f"{what} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number) or number < 0:
-        raise FileFormatError(f"{what} must be a finite non-negative number, got {value!r}")
-    return number
-
-
-@dataclass(frozen=True, eq=False)
-class Sphere:
-    """A sphere: ``center`` (3,) mm, ``radius`` mm."""
-
-    center: np.ndarray
-    radius: float
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _vector(self.center, "sphere center"))
-        object.__setattr__(self, "radius", _length(self.radius, "sphere radius"))
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
-        return self.center - self.radius, self.center + self.radius
-
-
-@dataclass(frozen=True, eq=False)
-class Capsule:
-    """A capsule: the points within ``radius`` mm of the segment ``a``-``b`` (each (3,), mm)."""
-
-    a: np.ndarray
-    b: np.ndarray
-    radius: float
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "a", _vector(self.a, "capsule end a"))
-        object.__setattr__(self, "b", _vector(self.b, "capsule end b"))
-        object.__setattr__(self, "radius", _length(self.radius, "capsule radius"))
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
-        lower = np.minimum(self.a, self.b) - self.radius
-        upper = np.maximum(self.a, self.b) + self.radius
-        return lower, upper
-
-
-@dataclass(frozen=True, eq=False)
-class Box:
-    """An axis-aligned box: ``center`` (3,) mm and edge lengths ``size`` (3,) mm."""
-
-    center: np.ndarray
-    size: np.ndarray
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _vector(self.center, "box center"))
-        size = _vector(self.size, "box size")
-        if np.any(size < 0):
-            raise FileFormatError(f"box size must be non-negative, got {size.tolist()}")
-        object.__setattr__(self, "size", size)
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
-        return self.center - self.size / 2, self.center + self.size / 2
-
-
-Shape = Sphere | Capsule | Box
+Shape = Primitive
 
 _BUILDERS = {
-    "sphere": lambda t: Sphere(t["center"], t["radius"]),
-    "capsule": lambda t: Capsule(t["a"], t["b"], t["radius"]),
-    "box": lambda t: Box(t["center"], t["size"]),
+    "sphere": lambda t: Sphere(t["center"], t["radius"], str(t.get("name", "sphere"))),
+    "capsule": lambda t: Capsule(t["a"], t["b"], t["radius"], str(t.get("name", "capsule"))),
+    "box": lambda t: Box(t["center"], t["size"], str(t.get("name", "box"))),
 }
 # Plural table names are accepted too, as a JSON writer may name its lists.
 _ALIASES = {"sphere": "sphere", "spheres": "sphere", "capsule": "capsule", "capsules": "capsule"}
@@ -116,6 +38,8 @@ def _shape_from_table(kind: str, table: object) -> Shape:
         return _BUILDERS[kind](table)
     except KeyError as exc:
         raise FileFormatError(f"scene {kind} entry is missing {exc.args[0]!r}") from None
+    except SceneError as exc:  # in a result file, a bad obstacle is a malformed file
+        raise FileFormatError(f"scene {kind} entry: {exc}") from None
 
 
 def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
