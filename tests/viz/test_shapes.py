@@ -71,7 +71,7 @@ def test_a_scene_reads_back_as_its_own_obstacles():
     """The drawings use the obstacle layer's model: a scene's entry in a result file reads back
     to obstacles that make the same scene (names included)."""
     scene = Scene(
-        (Sphere([0, 0, 150], 8, "post"), Capsule([0, 0, 0], [5, 0, 0], 2), Box([1, 2, 3], [4, 5, 6])),
+        (Sphere([0, 0, 150], 8, "post"), Capsule([0, 0, 0], [5, 0, 0], 2), Box([1, 2, 3], [4] * 3)),
         safe_distance=5.0,
         name="s",
     )
