@@ -32,6 +32,8 @@ from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.paths.path import Path
 from contiplan.paths.polyline import (
     Polyline,
+    edge_table,
+    edge_window_kernel,
     nearest_in_chunks_kernel,
     polyline,
     window_nearest_kernel,
@@ -53,11 +55,13 @@ class PathTrack(NamedTuple):
         points: ``Q_1..Q_p`` (p, 3), mm.
         line: ``Gamma_p`` with its chunk spheres; ``Gamma_k`` is its first
             ``initial_count + k`` vertices.
+        edges: Its :func:`contiplan.paths.polyline.edge_table` (for the cheap bounds).
         initial_count: Vertices of the initial backbone part.
     """
 
     points: np.ndarray
     line: Polyline
+    edges: np.ndarray
     initial_count: int
 
 
@@ -83,7 +87,7 @@ class RunState(NamedTuple):
 
 
 @njit(cache=True)
-def body_running_max_kernel(state, m, line, count, worst2):
+def body_running_max_kernel(state, m, track, count, worst2):
     """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body in ``state`` from ``Gamma_k``.
 
     ``Gamma_k`` is ``line.vertices[:count]``; the body is sampled as
@@ -93,6 +97,7 @@ def body_running_max_kernel(state, m, line, count, worst2):
     """
     config, joints, frames = state.config, state.joints, state.frames
     candidates, candidate_edges = state.candidates, state.candidate_edges
+    line = track.line
     n = config.shape[0] // 3
     worst = np.sqrt(worst2)
     reach = worst - COVER_MARGIN_MM  # arc length (mm) up to which samples are settled
@@ -103,12 +108,29 @@ def body_running_max_kernel(state, m, line, count, worst2):
         length, phi, theta = config[i], config[n + i], config[2 * n + i]
         cp, sp = np.cos(phi), np.sin(phi)
         origin, rotation = joints[i], frames[i]
+        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
+        alpha = theta / (m - 1)
+        radius = length / theta if theta > 0.0 else 0.0
+        half = np.sin(0.5 * alpha)
+        v1, s1 = 2.0 * half * half, np.sin(alpha)
+        vj, sj = 0.0, 0.0
         for j in range(1, m):
+            vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
             u = j / (m - 1)
             arc = arc0 + length * u
             if arc <= reach:
                 continue
-            # the sample, as segment_local_kernel and backbone_kernel compute it
+            if theta > 0.0:
+                lx, ly, lz = radius * cp * vj, radius * sp * vj, radius * sj
+                px = origin[0] + rotation[0, 0] * lx + rotation[0, 1] * ly + rotation[0, 2] * lz
+                py = origin[1] + rotation[1, 0] * lx + rotation[1, 1] * ly + rotation[1, 2] * lz
+                pz = origin[2] + rotation[2, 0] * lx + rotation[2, 1] * ly + rotation[2, 2] * lz
+                rough2, edge = edge_window_kernel(px, py, pz, track.edges, count, edge)
+                slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
+                if slack >= 0.0:
+                    reach = arc + slack
+                    continue
+            # the sample exactly, as segment_local_kernel and backbone_kernel compute it
             length_u, theta_u = length * u, theta * u
             sinc, cosc = arc_coefficients_kernel(theta_u)
             lx, ly, lz = length_u * cp * cosc, length_u * sp * cosc, length_u * sinc
@@ -155,7 +177,7 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
         )  # fmt: skip
         if not tip_error <= tip_tolerance:
             return np.inf
-        worst2 = body_running_max_kernel(state, m, track.line, track.initial_count + k + 1,
+        worst2 = body_running_max_kernel(state, m, track, track.initial_count + k + 1,
                                          worst2)  # fmt: skip
     return np.sqrt(worst2)
 
@@ -194,7 +216,7 @@ def grid_errors(
     initial = robot.initial_config()
     points = np.ascontiguousarray(path.points, dtype=float)
     vertices, initial_count = reference_track(initial, points, samples_per_segment)
-    track = PathTrack(points, polyline(vertices), initial_count)
+    track = PathTrack(points, polyline(vertices), edge_table(vertices), initial_count)
     limits = Limits(robot.length_min, robot.length_max, robot.theta_max)
     out = np.empty(len(ivs))
     grid_errors_kernel(track, initial, limits, ivs, samples_per_segment, TIP_TOLERANCE_MM, out)

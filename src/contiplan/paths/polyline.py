@@ -273,6 +273,39 @@ def window_nearest_kernel(px, py, pz, vertices, count, edge):
     return best, edge
 
 
+def edge_table(vertices: np.ndarray) -> np.ndarray:
+    """Per edge of ``vertices`` (v, 3): ``[a (3), b - a (3), 1 / |b - a|^2 (0 if zero)]`` (v-1, 7).
+
+    For :func:`edge_window_kernel`, which trades the exact edge test's arithmetic for speed.
+    """
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    start, step = vertices[:-1], np.diff(vertices, axis=0)
+    length2 = np.einsum("ij,ij->i", step, step)
+    inverse = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0.0)
+    return np.ascontiguousarray(np.column_stack([start, step, inverse]))
+
+
+@njit(cache=True, inline="always")
+def edge_window_kernel(px, py, pz, edges, count, edge):
+    """:func:`window_nearest_kernel` on an :func:`edge_table`: fewer operations, no division.
+
+    The squared distances agree with the exact edge test's to round-off (a few units in the
+    last place of the coordinates' scale), so they serve as bounds with a margin well above it,
+    never as results. Returns ``(dist2, edge)``, mm^2.
+    """
+    edge = min(edge, count - 2)
+    best = np.inf
+    for v in range(edge, min(count - 1, edge + 1 + _AHEAD)):
+        qx, qy, qz = px - edges[v, 0], py - edges[v, 1], pz - edges[v, 2]
+        dx, dy, dz = edges[v, 3], edges[v, 4], edges[v, 5]
+        t = min(1.0, max(0.0, (qx * dx + qy * dy + qz * dz) * edges[v, 6]))
+        ex, ey, ez = qx - t * dx, qy - t * dy, qz - t * dz
+        e2 = ex * ex + ey * ey + ez * ez
+        if e2 < best:
+            best, found = e2, v
+    return best, found
+
+
 @njit(cache=True, inline="always")
 def nearest_within_kernel(px, py, pz, line, count, worst2, hint):
     """Squared distance (mm^2) of a point to ``line.vertices[:count]`` (count >= 2), or less.
