@@ -32,6 +32,7 @@ from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.paths.path import Path
 from contiplan.paths.polyline import (
     Polyline,
+    edge_at_arc_kernel,
     edge_table,
     edge_window_kernel,
     nearest_in_chunks_kernel,
@@ -81,85 +82,122 @@ class RunState(NamedTuple):
     frames: np.ndarray  # (n + 1, 3, 3)
     targets: np.ndarray  # (n + 1, 3)
     limit_flags: np.ndarray  # (n,) int64
-    candidates: np.ndarray  # (n m, 4): samples [x, y, z, upper bound of dist^2] the bound
-    # leaves above the running maximum
-    candidate_edges: np.ndarray  # (n m,) int64: the edges of those bounds
+    # Samples the cheap bound leaves unsettled, (n m,) each: squared distance bound (mm^2),
+    # then segment, sample index and nearest edge found.
+    candidate_bounds: np.ndarray
+    candidate_samples: np.ndarray  # (n m, 3) int64
+
+
+@njit(cache=True)
+def _place_kernel(joints, frames, i, lx, ly, lz):
+    """Point ``P_i + R_i l`` (mm) of the local offset ``l`` in segment ``i``'s base frame.
+
+    The sum in backbone_kernel's order; scalars, not row views (a view costs reference counts).
+    """
+    px = joints[i, 0] + frames[i, 0, 0] * lx + frames[i, 0, 1] * ly + frames[i, 0, 2] * lz
+    py = joints[i, 1] + frames[i, 1, 0] * lx + frames[i, 1, 1] * ly + frames[i, 1, 2] * lz
+    pz = joints[i, 2] + frames[i, 2, 0] * lx + frames[i, 2, 1] * ly + frames[i, 2, 2] * lz
+    return px, py, pz
+
+
+@njit(cache=True)
+def _sample_kernel(config, joints, frames, m, i, j, cp, sp):
+    """Backbone sample ``j`` of segment ``i`` (mm), with backbone_kernel's arithmetic.
+
+    ``cp``, ``sp`` are ``cos``, ``sin`` of the segment's phi.
+    """
+    n = config.shape[0] // 3
+    u = j / (m - 1)
+    length_u, theta_u = config[i] * u, config[2 * n + i] * u
+    sinc, cosc = arc_coefficients_kernel(theta_u)
+    return _place_kernel(joints, frames, i, length_u * cp * cosc, length_u * sp * cosc,
+                         length_u * sinc)  # fmt: skip
 
 
 @njit(cache=True)
 def body_running_max_kernel(state, m, track, count, worst2):
     """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body in ``state`` from ``Gamma_k``.
 
-    ``Gamma_k`` is ``line.vertices[:count]``; the body is sampled as
+    ``Gamma_k`` is ``track.line.vertices[:count]``; the body is sampled as
     :func:`contiplan.kinematics.pcc.backbone_kernel` does (``m`` samples a segment, the same
-    arithmetic on the frames PAHF left in ``state``), skipping the samples the arc-length bound
-    settles (module docstring). The base sample lies on ``Gamma_k`` and is skipped too.
+    arithmetic on the frames PAHF left in ``state``). A first pass bounds the samples with cheap
+    positions and edge tests and skips those the arc-length bound settles (module docstring; the
+    base sample lies on ``Gamma_k``); the others are then taken exactly, largest bound first,
+    until no bound left exceeds the maximum.
     """
     config, joints, frames = state.config, state.joints, state.frames
-    candidates, candidate_edges = state.candidates, state.candidate_edges
-    line = track.line
+    bounds, samples = state.candidate_bounds, state.candidate_samples
+    line, edges = track.line, track.edges
     n = config.shape[0] // 3
     worst = np.sqrt(worst2)
     reach = worst - COVER_MARGIN_MM  # arc length (mm) up to which samples are settled
     arc0 = 0.0  # arc length at the segment's base, mm
     edge = 0  # the nearest edge of the last sample bounded
+    shift = 0.0  # track arc length of its foot less its body arc length, mm
     found = 0
     for i in range(n):
         length, phi, theta = config[i], config[n + i], config[2 * n + i]
         cp, sp = np.cos(phi), np.sin(phi)
-        origin, rotation = joints[i], frames[i]
         # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
         alpha = theta / (m - 1)
         radius = length / theta if theta > 0.0 else 0.0
         half = np.sin(0.5 * alpha)
         v1, s1 = 2.0 * half * half, np.sin(alpha)
         vj, sj = 0.0, 0.0
-        for j in range(1, m):
-            vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
-            u = j / (m - 1)
-            arc = arc0 + length * u
+        spacing = length / (m - 1)  # arc length between samples, mm
+        done = 0  # the sample (vj, sj) belong to
+        j = 0
+        while j < m - 1:
+            j += 1
+            arc = arc0 + spacing * j
             if arc <= reach:
+                # straight to the first sample past reach (arc lengths are for bounds only)
+                if spacing > 0.0:
+                    j = max(j, min(m - 1, int((reach - arc0) / spacing)))
                 continue
+            while done < j:
+                vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
+                done += 1
             if theta > 0.0:
-                lx, ly, lz = radius * cp * vj, radius * sp * vj, radius * sj
-                px = origin[0] + rotation[0, 0] * lx + rotation[0, 1] * ly + rotation[0, 2] * lz
-                py = origin[1] + rotation[1, 0] * lx + rotation[1, 1] * ly + rotation[1, 2] * lz
-                pz = origin[2] + rotation[2, 0] * lx + rotation[2, 1] * ly + rotation[2, 2] * lz
-                rough2, edge = edge_window_kernel(px, py, pz, track.edges, count, edge)
-                slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
-                if slack >= 0.0:
-                    reach = arc + slack
-                    continue
-            # the sample exactly, as segment_local_kernel and backbone_kernel compute it
-            length_u, theta_u = length * u, theta * u
-            sinc, cosc = arc_coefficients_kernel(theta_u)
-            lx, ly, lz = length_u * cp * cosc, length_u * sp * cosc, length_u * sinc
-            px = origin[0] + rotation[0, 0] * lx + rotation[0, 1] * ly + rotation[0, 2] * lz
-            py = origin[1] + rotation[1, 0] * lx + rotation[1, 1] * ly + rotation[1, 2] * lz
-            pz = origin[2] + rotation[2, 0] * lx + rotation[2, 1] * ly + rotation[2, 2] * lz
-            upper, edge = window_nearest_kernel(px, py, pz, line.vertices, count, edge)
-            if upper <= worst2:
-                reach = arc + worst - np.sqrt(upper) - COVER_MARGIN_MM
+                px, py, pz = _place_kernel(joints, frames, i, radius * cp * vj, radius * sp * vj,
+                                           radius * sj)  # fmt: skip
             else:
-                candidates[found, 0], candidates[found, 1], candidates[found, 2] = px, py, pz
-                candidates[found, 3] = upper
-                candidate_edges[found] = edge
+                px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
+            # The body lies along the track: its foot is about as far along as the last one's.
+            rough2, edge, foot = edge_at_arc_kernel(px, py, pz, edges, count, edge,
+                                                    arc + shift)  # fmt: skip
+            slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
+            if slack < 0.0:
+                rough2, edge = edge_window_kernel(px, py, pz, edges, count, edge - 1)
+                slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
+            else:
+                shift = foot - arc
+            if slack >= 0.0:
+                reach = arc + slack
+            else:
+                bounds[found] = rough2
+                samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
                 found += 1
         arc0 += length
-    # The candidates exactly, largest bound first, until no bound exceeds the maximum.
+    # The unsettled samples exactly, largest bound first, until the bounds left are settled by
+    # the maximum (with the margin: a cheap bound is exact only to round-off).
     for _ in range(found):
         top = 0
         for c in range(1, found):
-            if candidates[c, 3] > candidates[top, 3]:
+            if bounds[c] > bounds[top]:
                 top = c
-        upper = candidates[top, 3]
-        if upper <= worst2:
+        if np.sqrt(bounds[top]) <= worst - COVER_MARGIN_MM:
             break
-        candidates[top, 3] = -1.0
-        exact = nearest_in_chunks_kernel(candidates[top, 0], candidates[top, 1],
-                                         candidates[top, 2], line, count, upper,
-                                         candidate_edges[top], worst2)[0]  # fmt: skip
-        worst2 = max(worst2, exact)
+        bounds[top] = -1.0
+        i, j = samples[top, 0], samples[top, 1]
+        cp, sp = np.cos(config[n + i]), np.sin(config[n + i])
+        px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
+        upper, edge = window_nearest_kernel(px, py, pz, line.vertices, count, samples[top, 2])
+        if upper > worst2:
+            upper = nearest_in_chunks_kernel(px, py, pz, line, count, upper, edge, worst2)[0]
+            if upper > worst2:
+                worst2 = upper
+                worst = np.sqrt(worst2)
     return worst2
 
 
@@ -170,10 +208,12 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
     config[:] = initial_config
     forward_kinematics_kernel(config, joints, frames)
     worst2 = 0.0
-    for k in range(track.points.shape[0]):
+    points, targets, flags = track.points, state.targets, state.limit_flags
+    length_min, length_max, theta_max = limits
+    for k in range(points.shape[0]):
         tip_error = pahf_step_kernel(
-            joints, frames, config, track.points[k], iv[0], iv[1], iv[2], limits.length_min,
-            limits.length_max, limits.theta_max, state.targets, state.limit_flags,
+            joints, frames, config, points[k], iv[0], iv[1], iv[2], length_min, length_max,
+            theta_max, targets, flags,
         )  # fmt: skip
         if not tip_error <= tip_tolerance:
             return np.inf
@@ -187,8 +227,8 @@ def grid_errors_kernel(track, initial_config, limits, ivs, m, tip_tolerance, out
     """``Error_path`` of every IV row of ``ivs`` (g, 3) into ``out`` (g,)."""
     n = initial_config.shape[0] // 3
     state = RunState(np.empty(3 * n), np.empty((n + 1, 3)), np.empty((n + 1, 3, 3)),
-                     np.empty((n + 1, 3)), np.zeros(n, dtype=np.int64), np.empty((n * m, 4)),
-                     np.empty(n * m, dtype=np.int64))  # fmt: skip
+                     np.empty((n + 1, 3)), np.zeros(n, dtype=np.int64), np.empty(n * m),
+                     np.empty((n * m, 3), dtype=np.int64))  # fmt: skip
     for g in range(ivs.shape[0]):
         out[g] = path_error_kernel(track, initial_config, limits, ivs[g], m, tip_tolerance, state)
 

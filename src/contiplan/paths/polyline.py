@@ -53,7 +53,7 @@ class Polyline(NamedTuple):
     radii: np.ndarray
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def segment_residual_kernel(px, py, pz, vertices, v):
     """Nearest point of the edge ``vertices[v] -> vertices[v + 1]`` to the point ``(px, py, pz)``.
 
@@ -154,15 +154,15 @@ def polyline(vertices: np.ndarray, capacity: int | None = None) -> Polyline:
     return line
 
 
-@njit(cache=True, inline="always")
-def _chunk_may_be_nearer(px, py, pz, line, c, best):
-    """Whether chunk ``c`` of ``line`` can hold a point nearer than ``sqrt(best)`` (mm)."""
+@njit(cache=True)
+def _chunk_may_be_nearer(px, py, pz, line, c, root):
+    """Whether chunk ``c`` of ``line`` can hold a point nearer than ``root`` (mm)."""
     dx, dy, dz = px - line.centers[c, 0], py - line.centers[c, 1], pz - line.centers[c, 2]
-    reach = line.radii[c] + np.sqrt(best)
+    reach = line.radii[c] + root
     return dx * dx + dy * dy + dz * dz < reach * reach
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _scan_chunk(px, py, pz, vertices, edges, c, best, edge):
     """``(best, edge)`` improved by the edges of chunk ``c`` (first nearest edge kept)."""
     for v in range(c * CHUNK, min(edges, c * CHUNK + CHUNK)):
@@ -187,6 +187,7 @@ def nearest_in_chunks_kernel(px, py, pz, line, count, best, edge, stop2):
     edges = count - 1
     chunks = (edges + CHUNK - 1) // CHUNK
     home = min(max(edge, 0), edges - 1) // CHUNK
+    root = np.sqrt(best)
     for step in range(chunks + 3):
         if step < 3:  # home, home - 1, home + 1
             c = home + (0, -1, 1)[step]
@@ -196,10 +197,13 @@ def nearest_in_chunks_kernel(px, py, pz, line, count, best, edge, stop2):
             c = step - 3
             if home - 1 <= c <= home + 1:
                 continue
-        if _chunk_may_be_nearer(px, py, pz, line, c, best):
+        if _chunk_may_be_nearer(px, py, pz, line, c, root):
+            before = best
             best, edge = _scan_chunk(px, py, pz, line.vertices, edges, c, best, edge)
             if best <= stop2:
                 break
+            if best < before:
+                root = np.sqrt(best)
     return best, edge
 
 
@@ -257,7 +261,7 @@ def bounded_max_kernel(points, line, count, bound2):
     return worst
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def window_nearest_kernel(px, py, pz, vertices, count, edge):
     """Nearest of the edge ``edge`` and the :data:`_AHEAD` after it (count >= 2).
 
@@ -274,18 +278,32 @@ def window_nearest_kernel(px, py, pz, vertices, count, edge):
 
 
 def edge_table(vertices: np.ndarray) -> np.ndarray:
-    """Per edge of ``vertices`` (v, 3): ``[a (3), b - a (3), 1 / |b - a|^2 (0 if zero)]`` (v-1, 7).
+    """Per edge of ``vertices`` (v, 3), shape (v-1, 9): ``[a (3), b - a (3), 1 / |b - a|^2
+    (0 for a zero-length edge), |b - a|, arc length of the polyline up to a]``, mm.
 
-    For :func:`edge_window_kernel`, which trades the exact edge test's arithmetic for speed.
+    For the cheap kernels (:func:`edge_window_kernel`, :func:`edge_at_arc_kernel`), which trade
+    the exact edge test's arithmetic for speed.
     """
     vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
     start, step = vertices[:-1], np.diff(vertices, axis=0)
     length2 = np.einsum("ij,ij->i", step, step)
     inverse = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0.0)
-    return np.ascontiguousarray(np.column_stack([start, step, inverse]))
+    length = np.sqrt(length2)
+    arc = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+    return np.ascontiguousarray(np.column_stack([start, step, inverse, length, arc]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def _cheap_edge_test(px, py, pz, edges, v):
+    """``(dist2, t)`` of a point to edge ``v`` of an :func:`edge_table` (t: foot parameter)."""
+    qx, qy, qz = px - edges[v, 0], py - edges[v, 1], pz - edges[v, 2]
+    dx, dy, dz = edges[v, 3], edges[v, 4], edges[v, 5]
+    t = min(1.0, max(0.0, (qx * dx + qy * dy + qz * dz) * edges[v, 6]))
+    ex, ey, ez = qx - t * dx, qy - t * dy, qz - t * dz
+    return ex * ex + ey * ey + ez * ez, t
+
+
+@njit(cache=True)
 def edge_window_kernel(px, py, pz, edges, count, edge):
     """:func:`window_nearest_kernel` on an :func:`edge_table`: fewer operations, no division.
 
@@ -294,19 +312,38 @@ def edge_window_kernel(px, py, pz, edges, count, edge):
     never as results. Returns ``(dist2, edge)``, mm^2.
     """
     edge = min(edge, count - 2)
-    best = np.inf
+    best, found = np.inf, edge
     for v in range(edge, min(count - 1, edge + 1 + _AHEAD)):
-        qx, qy, qz = px - edges[v, 0], py - edges[v, 1], pz - edges[v, 2]
-        dx, dy, dz = edges[v, 3], edges[v, 4], edges[v, 5]
-        t = min(1.0, max(0.0, (qx * dx + qy * dy + qz * dz) * edges[v, 6]))
-        ex, ey, ez = qx - t * dx, qy - t * dy, qz - t * dz
-        e2 = ex * ex + ey * ey + ez * ez
+        e2 = _cheap_edge_test(px, py, pz, edges, v)[0]
         if e2 < best:
             best, found = e2, v
     return best, found
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def edge_at_arc_kernel(px, py, pz, edges, count, edge, arc):
+    """Cheap distance bound of a point expected near arc length ``arc`` (mm) of the polyline.
+
+    Walks from ``edge`` to the edge holding ``arc`` and tests it, and its neighbour when the foot
+    falls on an end (as :func:`edge_window_kernel`: round-off accurate, for bounds only).
+    Returns ``(dist2, edge, foot_arc)``: mm^2, the edge, the arc length of the foot (mm).
+    """
+    last = count - 2
+    v = min(edge, last)
+    while v < last and edges[v + 1, 8] <= arc:
+        v += 1
+    while v > 0 and edges[v, 8] > arc:
+        v -= 1
+    best, t = _cheap_edge_test(px, py, pz, edges, v)
+    side = v + 1 if t >= 1.0 else v - 1 if t <= 0.0 else -1
+    if 0 <= side <= last:
+        e2, t2 = _cheap_edge_test(px, py, pz, edges, side)
+        if e2 < best:
+            best, v, t = e2, side, t2
+    return best, v, edges[v, 8] + t * edges[v, 7]
+
+
+@njit(cache=True)
 def nearest_within_kernel(px, py, pz, line, count, worst2, hint):
     """Squared distance (mm^2) of a point to ``line.vertices[:count]`` (count >= 2), or less.
 
