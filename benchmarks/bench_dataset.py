@@ -1,13 +1,26 @@
 """Dataset throughput: head-following steps per second with 1 and 2 workers (and Dask).
 
-Generates the same small sim3 dataset (default grid, 1119 IVs) serially, with two local
-processes and on a two-worker local Dask cluster, and prints steps/s for each, the ratio to
-the serial run, and the median of a few repeats of the serial kernel on one path.
-Run: ``.venv/bin/python benchmarks/bench_dataset.py [N_PATHS]`` (default 48).
+Generates the same small sim3 dataset (default grid, 1119 IVs) serially (what
+``contiplan dataset --workers 1`` runs), with two local processes and on a two-worker local Dask
+cluster, and prints steps/s for each (a step: one path point of one IV's PAHF run, metric
+included, counted as the dataset does: points x IVs), the ratio to the serial run, and the
+median of a few repeats of the serial kernel on one path. Goal: at least 1,000,000 steps/s on
+one process.
+
+``--compare SRC`` also runs the serial measurement with another source tree first on the path
+(e.g. a ``git worktree`` of an older commit: ``--compare /tmp/old/src``), alternating with this
+one ``--repeats`` times, and prints both medians and their ratio: on a loaded machine only such
+side-by-side ratios mean much.
+
+Run: ``.venv/bin/python benchmarks/bench_dataset.py [N_PATHS] [--compare SRC] [--repeats R]``
+(default 48 paths).
 """
 
 from __future__ import annotations
 
+import argparse
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,6 +35,8 @@ from contiplan.learning.tracking import grid_errors
 from contiplan.paths.path import Path as TipPath
 from contiplan.scenarios import SIM3_PATHS
 
+GOAL_STEPS_PER_S = 1_000_000
+
 
 def _timed(folder: Path, name: str, n_paths: int, **options) -> tuple[float, int]:
     robot = BUILTIN_ROBOTS["sim3"]
@@ -32,8 +47,43 @@ def _timed(folder: Path, name: str, n_paths: int, **options) -> tuple[float, int
     return elapsed, int(data.steps.sum()) * len(data.ivs)
 
 
+def _serial_rate(n_paths: int) -> float:
+    """Steps/s of one serial dataset run (the JIT cache warmed by a first small run)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        _timed(Path(tmp), "warm", 1)
+        elapsed, steps = _timed(Path(tmp), "serial", n_paths)
+    return steps / elapsed
+
+
+def _compare(n_paths: int, other_src: str, repeats: int) -> None:
+    """Serial steps/s of this tree and of ``other_src``, alternated, as medians and a ratio."""
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    rates: dict[str, list[float]] = {here: [], other_src: []}
+    for _ in range(repeats):
+        for src in rates:
+            env = {**os.environ, "PYTHONPATH": src}
+            command = [sys.executable, __file__, str(n_paths), "--serial-only"]
+            output = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+            rates[src].append(float(output.stdout.split()[-1]))
+    medians = {src: float(np.median(values)) for src, values in rates.items()}
+    print(f"\nserial, {n_paths} paths, {repeats} alternated runs each (median steps/s):")
+    for src, values in rates.items():
+        runs = ", ".join(f"{v:,.0f}" for v in values)
+        print(f"  {src}: {medians[src]:,.0f}  ({runs})")
+    print(f"  ratio this / other: {medians[here] / medians[other_src]:.2f}")
+
+
 def main() -> None:
-    n_paths = int(sys.argv[1]) if len(sys.argv) > 1 else 48
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("n_paths", nargs="?", type=int, default=48)
+    parser.add_argument("--compare", metavar="SRC", help="another source tree to compare with")
+    parser.add_argument("--repeats", type=int, default=3, help="alternated runs for --compare")
+    parser.add_argument("--serial-only", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.serial_only:
+        print(f"{_serial_rate(args.n_paths):.1f}")
+        return
+    n_paths = args.n_paths
     robot = BUILTIN_ROBOTS["sim3"]
     ivs = IVGrid.for_robot(robot).ivs()
     path = TipPath.from_pcc(robot, SIM3_PATHS["Path3"])
@@ -75,6 +125,10 @@ def main() -> None:
     for name, elapsed, steps in rows:
         rate = steps / elapsed
         print(f"| {name} | {elapsed:.1f} | {rate:,.0f} | {rate / serial:.2f} |")
+    verdict = "met" if serial >= GOAL_STEPS_PER_S else "NOT met"
+    print(f"\ngoal: one process >= {GOAL_STEPS_PER_S:,} steps/s: {verdict} ({serial:,.0f})")
+    if args.compare:
+        _compare(n_paths, args.compare, args.repeats)
 
 
 if __name__ == "__main__":
