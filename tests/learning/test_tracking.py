@@ -10,7 +10,6 @@ import pytest
 from contiplan.learning.grid import IVGrid, mirror_permutation
 from contiplan.learning.sampling import sample_paths
 from contiplan.learning.tracking import grid_errors, path_error
-from contiplan.metrics import deviations
 from contiplan.paths.path import Path
 from contiplan.planners.pahf import PAHF
 from contiplan.scenarios import SIM3_PATHS, TABLE2_IVS
@@ -24,13 +23,14 @@ def _reference(robot, path, iv) -> float:
 @pytest.mark.parametrize("name", ["Path1", "Path2", "Path3"])
 @pytest.mark.parametrize("iv", list(TABLE2_IVS.values()))
 def test_kernel_equals_track_error_on_the_paper_paths(sim3, name, iv):
-    """path_error equals PAHF(robot, iv).track(path).error_mm to rounding."""
+    """path_error equals PAHF(robot, iv).track(path).error_mm to the last bit."""
     path = Path.from_pcc(sim3, SIM3_PATHS[name])
-    assert path_error(sim3, path, iv) == pytest.approx(_reference(sim3, path, iv), abs=1e-9)
+    assert path_error(sim3, path, iv) == _reference(sim3, path, iv)
 
 
 def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
-    """On random paths of both robots and random IVs, kernel and planner agree (inf included)."""
+    """On random paths of both robots and random IVs, kernel and planner agree to the last bit
+    (inf included): the kernel's shortcuts skip only samples that cannot raise the maximum."""
     rng = np.random.default_rng(5)
     for robot in (sim3, proto2):
         for c_path in sample_paths(robot, 11, np.arange(4)):
@@ -39,23 +39,7 @@ def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
                 [rng.uniform(0, 60, 4), rng.uniform(0, 2 * np.pi, 4), rng.uniform(0, np.pi, 4)]
             )
             expected = [_reference(robot, path, iv) for iv in ivs]
-            np.testing.assert_allclose(grid_errors(robot, path, ivs), expected, atol=1e-9)
-
-
-def test_kernel_equals_the_metric_bitwise(sim3, proto2):
-    """The skipping kernel returns the exact metric's maximum over PAHF's run to the last bit
-    (it skips only samples that provably cannot raise it), on random paths and IVs."""
-    rng = np.random.default_rng(9)
-    for robot in (sim3, proto2):
-        for c_path in sample_paths(robot, 21, np.arange(3)):
-            path = Path.from_pcc(robot, c_path)
-            ivs = np.column_stack(
-                [rng.uniform(0, 30, 5), rng.uniform(0, 2 * np.pi, 5), rng.uniform(0, np.pi, 5)]
-            )
-            for iv, error in zip(ivs, grid_errors(robot, path, ivs), strict=True):
-                result = PAHF(robot, iv).track(path)
-                if result.completed:
-                    assert error == deviations(result.configs, path.points).max()
+            np.testing.assert_array_equal(grid_errors(robot, path, ivs), expected)
 
 
 def test_a_run_stopped_by_a_limit_has_infinite_error(sim3):
