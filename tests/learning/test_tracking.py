@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from contiplan.errors import PlannerError
 from contiplan.learning.grid import IVGrid, mirror_permutation
 from contiplan.learning.sampling import sample_paths
 from contiplan.learning.tracking import grid_errors, path_error
@@ -64,3 +65,11 @@ def test_errors_are_invariant_under_rotation_and_mirror_of_the_path(sim3):
         base,
         atol=1e-8,
     )
+
+
+@pytest.mark.parametrize("bad", [[-1.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [1.0, np.inf, 0.0]])
+def test_a_bad_iv_row_anywhere_in_the_grid_is_refused(sim3, bad):
+    """An IV grid with one negative or non-finite row is a PlannerError, before any run."""
+    ivs = np.array([[1.0, 0.0, 0.0]] * 5 + [bad] + [[2.0, 1.0, 0.5]])
+    with pytest.raises(PlannerError):
+        grid_errors(sim3, Path.from_pcc(sim3, SIM3_PATHS["Path1"]), ivs)

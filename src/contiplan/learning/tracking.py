@@ -251,8 +251,9 @@ def grid_errors(
         Errors, shape (g,), mm; inf where the run stopped at a limit.
     """
     ivs = np.ascontiguousarray(ivs, dtype=float).reshape(-1, 3)
-    for row in ivs:
-        check_iv(row)
+    bad = ~np.isfinite(ivs).all(axis=1) | ~(ivs[:, 0] >= 0.0)
+    if bad.any():  # check_iv raises the error of the first bad row (1119 calls cost ~5 ms)
+        check_iv(ivs[int(np.argmax(bad))])
     initial = robot.initial_config()
     points = np.ascontiguousarray(path.points, dtype=float)
     vertices, initial_count = reference_track(initial, points, samples_per_segment)
