@@ -10,10 +10,11 @@ one process.
 ``--compare SRC`` also runs the serial measurement with another source tree first on the path
 (e.g. a ``git worktree`` of an older commit: ``--compare /tmp/old/src``), alternating with this
 one ``--repeats`` times, and prints both medians and their ratio: on a loaded machine only such
-side-by-side ratios mean much.
+side-by-side ratios mean much (``--cpu-time`` times them by the process's CPU time, which
+other processes' load disturbs less than the wall clock).
 
-Run: ``.venv/bin/python benchmarks/bench_dataset.py [N_PATHS] [--compare SRC] [--repeats R]``
-(default 48 paths).
+Run: ``.venv/bin/python benchmarks/bench_dataset.py [N_PATHS] [--compare SRC] [--repeats R]
+[--cpu-time]`` (default 48 paths).
 """
 
 from __future__ import annotations
@@ -38,24 +39,27 @@ from contiplan.scenarios import SIM3_PATHS
 GOAL_STEPS_PER_S = 1_000_000
 
 
-def _timed(folder: Path, name: str, n_paths: int, **options) -> tuple[float, int]:
+def _timed(
+    folder: Path, name: str, n_paths: int, clock=time.perf_counter, **options
+) -> tuple[float, int]:
     robot = BUILTIN_ROBOTS["sim3"]
-    start = time.perf_counter()
+    start = clock()
     out = generate_dataset(robot, n_paths, 0, folder / f"{name}.npz", chunk_paths=4, **options)
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     data = load_dataset(out)
     return elapsed, int(data.steps.sum()) * len(data.ivs)
 
 
-def _serial_rate(n_paths: int) -> float:
+def _serial_rate(n_paths: int, cpu_time: bool) -> float:
     """Steps/s of one serial dataset run (the JIT cache warmed by a first small run)."""
+    clock = time.process_time if cpu_time else time.perf_counter
     with tempfile.TemporaryDirectory() as tmp:
         _timed(Path(tmp), "warm", 1)
-        elapsed, steps = _timed(Path(tmp), "serial", n_paths)
+        elapsed, steps = _timed(Path(tmp), "serial", n_paths, clock)
     return steps / elapsed
 
 
-def _compare(n_paths: int, other_src: str, repeats: int) -> None:
+def _compare(n_paths: int, other_src: str, repeats: int, cpu_time: bool) -> None:
     """Serial steps/s of this tree and of ``other_src``, alternated, as medians and a ratio."""
     here = str(Path(__file__).resolve().parents[1] / "src")
     rates: dict[str, list[float]] = {here: [], other_src: []}
@@ -63,10 +67,12 @@ def _compare(n_paths: int, other_src: str, repeats: int) -> None:
         for src in rates:
             env = {**os.environ, "PYTHONPATH": src}
             command = [sys.executable, __file__, str(n_paths), "--serial-only"]
+            command += ["--cpu-time"] if cpu_time else []
             output = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
             rates[src].append(float(output.stdout.split()[-1]))
     medians = {src: float(np.median(values)) for src, values in rates.items()}
-    print(f"\nserial, {n_paths} paths, {repeats} alternated runs each (median steps/s):")
+    clock = "CPU time" if cpu_time else "wall time"
+    print(f"\nserial, {n_paths} paths, {repeats} alternated runs each, median steps/s of {clock}:")
     for src, values in rates.items():
         runs = ", ".join(f"{v:,.0f}" for v in values)
         print(f"  {src}: {medians[src]:,.0f}  ({runs})")
@@ -78,10 +84,13 @@ def main() -> None:
     parser.add_argument("n_paths", nargs="?", type=int, default=48)
     parser.add_argument("--compare", metavar="SRC", help="another source tree to compare with")
     parser.add_argument("--repeats", type=int, default=3, help="alternated runs for --compare")
+    parser.add_argument(
+        "--cpu-time", action="store_true", help="--compare by process CPU time (a loaded machine)"
+    )
     parser.add_argument("--serial-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.serial_only:
-        print(f"{_serial_rate(args.n_paths):.1f}")
+        print(f"{_serial_rate(args.n_paths, args.cpu_time):.1f}")
         return
     n_paths = args.n_paths
     robot = BUILTIN_ROBOTS["sim3"]
@@ -128,7 +137,7 @@ def main() -> None:
     verdict = "met" if serial >= GOAL_STEPS_PER_S else "NOT met"
     print(f"\ngoal: one process >= {GOAL_STEPS_PER_S:,} steps/s: {verdict} ({serial:,.0f})")
     if args.compare:
-        _compare(n_paths, args.compare, args.repeats)
+        _compare(n_paths, args.compare, args.repeats, args.cpu_time)
 
 
 if __name__ == "__main__":
