@@ -17,7 +17,6 @@ from contiplan.paths.polyline import (
     nearest_points_chunked_kernel,
     nearest_points_kernel,
     polyline,
-    running_max_kernel,
 )
 
 coordinates = st.floats(-100, 100, allow_nan=False)
@@ -62,8 +61,8 @@ def _random_case(rng, vertices_count):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_faster_searches_give_the_brute_force_values_bitwise(seed):
-    """Chunked nearest points, the bounded and the running maxima: the squared distances of
-    testing every edge, to the last bit, on every prefix length of a growing polyline."""
+    """Chunked nearest points and the bounded maximum: the squared distances of testing every
+    edge, to the last bit, on every prefix length of a growing polyline."""
     rng = np.random.default_rng(seed)
     vertices, points = _random_case(rng, int(rng.integers(2, 120)))
     line = polyline(vertices)
@@ -79,9 +78,6 @@ def test_faster_searches_give_the_brute_force_values_bitwise(seed):
         for bound2 in (0.25 * worst2, worst2, 4.0 * worst2):
             value = bounded_max_kernel(points, line, count, bound2)
             assert value == worst2 if worst2 <= bound2 else value > bound2
-        hint = np.zeros(1, dtype=np.int64)
-        for start in (0.0, 0.5 * worst2, 2.0 * worst2):
-            assert running_max_kernel(points, line, count, start, hint) == max(start, worst2)
 
 
 def test_spheres_grown_vertex_by_vertex_hold_their_chunks():

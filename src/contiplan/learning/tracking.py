@@ -6,15 +6,19 @@ deviation is folded into the run and only its running maximum ``w`` is kept. Tha
 shortcuts, none of which changes a bit of the result (it is the largest of the squared distances
 that exceed ``w``, each computed exactly as :mod:`contiplan.metrics` does):
 
-- a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum, so
-  its search stops at that edge (:func:`contiplan.paths.polyline.nearest_within_kernel`: the
-  previous sample's edge first, then chunks whose bounding sphere is near enough);
+- a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum;
+  bounds come from cheap positions (angle addition) and cheap edge tests (the edge at the
+  sample's expected arc length along the track, else a few edges from the last one), accurate
+  to ~1e-13 mm and trusted only with a margin of :data:`COVER_MARGIN_MM`;
 - the body is a curve parametrised by arc length, so two samples ``a`` mm apart along it are at
   most ``a`` mm apart in space: a sample at distance ``d < w`` of ``Gamma_k`` proves that every
-  sample within ``w - d`` of it along the body is nearer than ``w`` too, and those samples are
-  never computed (less a margin of :data:`COVER_MARGIN_MM`, far above the round-off of the
-  positions, so a skipped sample is one the exact metric would not count either);
+  sample within ``w - d`` (less the margin) of it along the body is nearer than ``w`` too, and
+  those samples are never computed;
+- the samples left are taken exactly (backbone_kernel's arithmetic, the exact edge test, the
+  exact nearest edge by chunks), largest bound first, until no bound left exceeds the maximum;
 - PAHF's step leaves the frames at the joints, which are the ones the backbone is built from.
+
+The argument and the margins: docs/polyline.md.
 
 A run whose tip misses a path point (a length or bending limit) has infinite error.
 """

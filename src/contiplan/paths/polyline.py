@@ -7,7 +7,8 @@ the polyline ``vertices[:count]`` (mm), and where is its nearest point. All answ
 and come from one edge test, :func:`segment_residual_kernel`; the faster searches only skip edges
 that provably cannot be nearer, so they return the same squared distances to the last bit (the
 minimum of a set does not depend on the order it is taken in; a tie between two edges at exactly
-the same distance may report either edge's residual).
+the same distance may report either edge's residual). The kernels on an :func:`edge_table` are
+the exception: cheaper arithmetic, accurate to round-off, for bounds with a margin only.
 
 Edges are grouped in chunks of :data:`CHUNK` consecutive edges, each inside a bounding sphere
 (:class:`Polyline`); a chunk whose sphere is farther than the best distance found so far is
@@ -29,7 +30,7 @@ from numba import njit
 # Edges a chunk: 8 keeps a sphere tight on a 2 mm track and the number of chunks small.
 CHUNK = 8
 
-# Edges past the hint that nearest_within_kernel tries before searching by chunks.
+# Edges past the hint that window_nearest_kernel and edge_window_kernel try.
 _AHEAD = 3
 
 # Sphere radii are widened by this (relative, then absolute in mm) so that round-off in the
@@ -341,35 +342,6 @@ def edge_at_arc_kernel(px, py, pz, edges, count, edge, arc):
         if e2 < best:
             best, v, t = e2, side, t2
     return best, v, edges[v, 8] + t * edges[v, 7]
-
-
-@njit(cache=True)
-def nearest_within_kernel(px, py, pz, line, count, worst2, hint):
-    """Squared distance (mm^2) of a point to ``line.vertices[:count]`` (count >= 2), or less.
-
-    Exact when above ``worst2``; otherwise an edge's distance within ``sqrt(worst2)``
-    (:func:`window_nearest_kernel` from the hint, then by chunks), which settles that the point
-    is no farther. ``hint`` (1,) holds the edge to start from and gets the edge found.
-    """
-    best, edge = window_nearest_kernel(px, py, pz, line.vertices, count, hint[0])
-    if best > worst2:
-        best, edge = nearest_in_chunks_kernel(px, py, pz, line, count, best, edge, worst2)
-    hint[0] = edge
-    return best
-
-
-@njit(cache=True)
-def running_max_kernel(points, line, count, worst2, hint):
-    """``max(worst2, max_s dist(points[s], line.vertices[:count])^2)`` (mm^2), count >= 2.
-
-    Only points farther than ``sqrt(worst2)`` need their exact distance
-    (:func:`nearest_within_kernel`); ``hint`` (1,) is its edge hint.
-    """
-    for s in range(points.shape[0]):
-        best = nearest_within_kernel(points[s, 0], points[s, 1], points[s, 2], line, count,
-                                     worst2, hint)  # fmt: skip
-        worst2 = max(worst2, best)
-    return worst2
 
 
 def nearest_points(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
