@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from contiplan.errors import PlannerError
 from contiplan.learning.grid import IVGrid, mirror_permutation
 from contiplan.learning.sampling import sample_paths
 from contiplan.learning.tracking import grid_errors, path_error
@@ -23,13 +24,14 @@ def _reference(robot, path, iv) -> float:
 @pytest.mark.parametrize("name", ["Path1", "Path2", "Path3"])
 @pytest.mark.parametrize("iv", list(TABLE2_IVS.values()))
 def test_kernel_equals_track_error_on_the_paper_paths(sim3, name, iv):
-    """path_error equals PAHF(robot, iv).track(path).error_mm to rounding."""
+    """path_error equals PAHF(robot, iv).track(path).error_mm to the last bit."""
     path = Path.from_pcc(sim3, SIM3_PATHS[name])
-    assert path_error(sim3, path, iv) == pytest.approx(_reference(sim3, path, iv), abs=1e-9)
+    assert path_error(sim3, path, iv) == _reference(sim3, path, iv)
 
 
 def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
-    """On random paths of both robots and random IVs, kernel and planner agree (inf included)."""
+    """On random paths of both robots and random IVs, kernel and planner agree to the last bit
+    (inf included): the kernel's shortcuts skip only samples that cannot raise the maximum."""
     rng = np.random.default_rng(5)
     for robot in (sim3, proto2):
         for c_path in sample_paths(robot, 11, np.arange(4)):
@@ -38,7 +40,7 @@ def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
                 [rng.uniform(0, 60, 4), rng.uniform(0, 2 * np.pi, 4), rng.uniform(0, np.pi, 4)]
             )
             expected = [_reference(robot, path, iv) for iv in ivs]
-            np.testing.assert_allclose(grid_errors(robot, path, ivs), expected, atol=1e-9)
+            np.testing.assert_array_equal(grid_errors(robot, path, ivs), expected)
 
 
 def test_a_run_stopped_by_a_limit_has_infinite_error(sim3):
@@ -63,3 +65,11 @@ def test_errors_are_invariant_under_rotation_and_mirror_of_the_path(sim3):
         base,
         atol=1e-8,
     )
+
+
+@pytest.mark.parametrize("bad", [[-1.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [1.0, np.inf, 0.0]])
+def test_a_bad_iv_row_anywhere_in_the_grid_is_refused(sim3, bad):
+    """An IV grid with one negative or non-finite row is a PlannerError, before any run."""
+    ivs = np.array([[1.0, 0.0, 0.0]] * 5 + [bad] + [[2.0, 1.0, 0.5]])
+    with pytest.raises(PlannerError):
+        grid_errors(sim3, Path.from_pcc(sim3, SIM3_PATHS["Path1"]), ivs)

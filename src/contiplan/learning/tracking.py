@@ -2,103 +2,239 @@
 
 :func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), the
 same number as ``PAHF(robot, iv).track(path).error_mm``, but without building a result: the
-deviation is folded into the run and only its maximum is kept. That allows an exact shortcut:
-a backbone sample that lies within the running maximum of some edge of ``Gamma_k`` cannot raise
-the maximum, so its search stops at that edge (a Hausdorff-style early exit). The samples that
-can raise the maximum are measured against every edge, with the same arithmetic as
-:func:`contiplan.metrics.deviation_kernel`, so the result is bitwise the same.
+deviation is folded into the run and only its running maximum ``w`` is kept. That allows exact
+shortcuts, none of which changes a bit of the result (it is the largest of the squared distances
+that exceed ``w``, each computed exactly as :mod:`contiplan.metrics` does):
+
+- a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum;
+  bounds come from cheap positions (angle addition) and cheap edge tests (the edge at the
+  sample's expected arc length along the track, else a few edges from the last one), accurate
+  to ~1e-13 mm and trusted only with a margin of :data:`COVER_MARGIN_MM`;
+- the body is a curve parametrised by arc length, so two samples ``a`` mm apart along it are at
+  most ``a`` mm apart in space: a sample at distance ``d < w`` of ``Gamma_k`` proves that every
+  sample within ``w - d`` (less the margin) of it along the body is nearer than ``w`` too, and
+  those samples are never computed;
+- the samples left are taken exactly (backbone_kernel's arithmetic, the exact edge test, the
+  exact nearest edge by chunks), largest bound first, until no bound left exceeds the maximum;
+- PAHF's step leaves the frames at the joints, which are the ones the backbone is built from.
+
+The argument and the margins: docs/polyline.md.
 
 A run whose tip misses a path point (a length or bending limit) has infinite error.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from contiplan.kinematics.pcc import backbone_kernel, forward_kinematics_kernel
+from contiplan.kinematics.pcc import arc_coefficients_kernel, forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track, segment_residual_kernel
+from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.paths.path import Path
+from contiplan.paths.polyline import (
+    Polyline,
+    edge_at_arc_kernel,
+    edge_table,
+    edge_window_kernel,
+    nearest_in_chunks_kernel,
+    polyline,
+    window_nearest_kernel,
+)
 from contiplan.planners.base import Planner
 from contiplan.planners.pahf import check_iv, pahf_step_kernel
 
 TIP_TOLERANCE_MM = Planner.tip_tolerance_mm
 
+# A sample is skipped only when the bound leaves this much room (mm): positions are exact to
+# ~1e-12 mm on bodies of a few hundred mm, so the exact metric would not count it either.
+COVER_MARGIN_MM = 1e-9
+
+
+class PathTrack(NamedTuple):
+    """A path and the track ``Gamma_p`` its runs are measured against.
+
+    Attributes:
+        points: ``Q_1..Q_p`` (p, 3), mm.
+        line: ``Gamma_p`` with its chunk spheres; ``Gamma_k`` is its first
+            ``initial_count + k`` vertices.
+        edges: Its :func:`contiplan.paths.polyline.edge_table` (for the cheap bounds).
+        initial_count: Vertices of the initial backbone part.
+    """
+
+    points: np.ndarray
+    line: Polyline
+    edges: np.ndarray
+    initial_count: int
+
+
+class Limits(NamedTuple):
+    """Segment limits (n,) each: ``length_min``, ``length_max`` (mm), ``theta_max`` (rad)."""
+
+    length_min: np.ndarray
+    length_max: np.ndarray
+    theta_max: np.ndarray
+
+
+class RunState(NamedTuple):
+    """Work arrays of one run (n segments, m samples a segment): PAHF's state, the metric's."""
+
+    config: np.ndarray  # (3n,)
+    joints: np.ndarray  # (n + 1, 3)
+    frames: np.ndarray  # (n + 1, 3, 3)
+    targets: np.ndarray  # (n + 1, 3)
+    limit_flags: np.ndarray  # (n,) int64
+    # Samples the cheap bound leaves unsettled, (n m,) each: squared distance bound (mm^2),
+    # then segment, sample index and nearest edge found.
+    candidate_bounds: np.ndarray
+    candidate_samples: np.ndarray  # (n m, 3) int64
+
 
 @njit(cache=True)
-def running_deviation_kernel(samples, vertices, count, worst, hint):
-    """``max(worst, d)`` with ``d`` the deviation of ``samples`` from ``vertices[:count]``.
+def _place_kernel(joints, frames, i, lx, ly, lz):
+    """Point ``P_i + R_i l`` (mm) of the local offset ``l`` in segment ``i``'s base frame.
 
-    ``hint`` (1,) holds the edge to try first and is updated; ``count >= 2``.
+    The sum in backbone_kernel's order; scalars, not row views (a view costs reference counts).
     """
-    edges = count - 1
-    worst2 = worst * worst
-    for s in range(samples.shape[0]):
-        px, py, pz = samples[s, 0], samples[s, 1], samples[s, 2]
-        start = min(hint[0], edges - 1)
-        best = np.inf
-        best_edge = start
-        covered = False
-        # From the hint forwards, then backwards: samples run base to tip like the track.
-        for offset in range(edges):
-            # offsets past the end walk back from start - 1 down to edge 0
-            v = start + offset if start + offset < edges else edges - 1 - offset
-            dist2 = segment_residual_kernel(px, py, pz, vertices, v)[0]
-            if dist2 < best:
-                best = dist2
-                best_edge = v
-            if dist2 <= worst2:
-                covered = True
-                break
-        hint[0] = best_edge
-        if not covered and best > worst2:
-            worst2 = best
+    px = joints[i, 0] + frames[i, 0, 0] * lx + frames[i, 0, 1] * ly + frames[i, 0, 2] * lz
+    py = joints[i, 1] + frames[i, 1, 0] * lx + frames[i, 1, 1] * ly + frames[i, 1, 2] * lz
+    pz = joints[i, 2] + frames[i, 2, 0] * lx + frames[i, 2, 1] * ly + frames[i, 2, 2] * lz
+    return px, py, pz
+
+
+@njit(cache=True)
+def _sample_kernel(config, joints, frames, m, i, j, cp, sp):
+    """Backbone sample ``j`` of segment ``i`` (mm), with backbone_kernel's arithmetic.
+
+    ``cp``, ``sp`` are ``cos``, ``sin`` of the segment's phi.
+    """
+    n = config.shape[0] // 3
+    u = j / (m - 1)
+    length_u, theta_u = config[i] * u, config[2 * n + i] * u
+    sinc, cosc = arc_coefficients_kernel(theta_u)
+    return _place_kernel(joints, frames, i, length_u * cp * cosc, length_u * sp * cosc,
+                         length_u * sinc)  # fmt: skip
+
+
+@njit(cache=True)
+def body_running_max_kernel(state, m, track, count, worst2):
+    """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body in ``state`` from ``Gamma_k``.
+
+    ``Gamma_k`` is ``track.line.vertices[:count]``; the body is sampled as
+    :func:`contiplan.kinematics.pcc.backbone_kernel` does (``m`` samples a segment, the same
+    arithmetic on the frames PAHF left in ``state``). A first pass bounds the samples with cheap
+    positions and edge tests and skips those the arc-length bound settles (module docstring; the
+    base sample lies on ``Gamma_k``); the others are then taken exactly, largest bound first,
+    until no bound left exceeds the maximum.
+    """
+    config, joints, frames = state.config, state.joints, state.frames
+    bounds, samples = state.candidate_bounds, state.candidate_samples
+    line, edges = track.line, track.edges
+    n = config.shape[0] // 3
+    worst = np.sqrt(worst2)
+    reach = worst - COVER_MARGIN_MM  # arc length (mm) up to which samples are settled
+    arc0 = 0.0  # arc length at the segment's base, mm
+    edge = 0  # the nearest edge of the last sample bounded
+    shift = 0.0  # track arc length of its foot less its body arc length, mm
+    found = 0
+    for i in range(n):
+        length, phi, theta = config[i], config[n + i], config[2 * n + i]
+        cp, sp = np.cos(phi), np.sin(phi)
+        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
+        alpha = theta / (m - 1)
+        radius = length / theta if theta > 0.0 else 0.0
+        half = np.sin(0.5 * alpha)
+        v1, s1 = 2.0 * half * half, np.sin(alpha)
+        vj, sj = 0.0, 0.0
+        spacing = length / (m - 1)  # arc length between samples, mm
+        done = 0  # the sample (vj, sj) belong to
+        j = 0
+        while j < m - 1:
+            j += 1
+            arc = arc0 + spacing * j
+            if arc <= reach:
+                # straight to the first sample past reach (arc lengths are for bounds only)
+                if spacing > 0.0:
+                    j = max(j, min(m - 1, int((reach - arc0) / spacing)))
+                continue
+            while done < j:
+                vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
+                done += 1
+            if theta > 0.0:
+                px, py, pz = _place_kernel(joints, frames, i, radius * cp * vj, radius * sp * vj,
+                                           radius * sj)  # fmt: skip
+            else:
+                px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
+            # The body lies along the track: its foot is about as far along as the last one's.
+            rough2, edge, foot = edge_at_arc_kernel(px, py, pz, edges, count, edge,
+                                                    arc + shift)  # fmt: skip
+            slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
+            if slack < 0.0:
+                rough2, edge = edge_window_kernel(px, py, pz, edges, count, edge - 1)
+                slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
+            else:
+                shift = foot - arc
+            if slack >= 0.0:
+                reach = arc + slack
+            else:
+                bounds[found] = rough2
+                samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
+                found += 1
+        arc0 += length
+    # The unsettled samples exactly, largest bound first, until the bounds left are settled by
+    # the maximum (with the margin: a cheap bound is exact only to round-off).
+    for _ in range(found):
+        top = 0
+        for c in range(1, found):
+            if bounds[c] > bounds[top]:
+                top = c
+        if np.sqrt(bounds[top]) <= worst - COVER_MARGIN_MM:
+            break
+        bounds[top] = -1.0
+        i, j = samples[top, 0], samples[top, 1]
+        cp, sp = np.cos(config[n + i]), np.sin(config[n + i])
+        px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
+        upper, edge = window_nearest_kernel(px, py, pz, line.vertices, count, samples[top, 2])
+        if upper > worst2:
+            upper = nearest_in_chunks_kernel(px, py, pz, line, count, upper, edge, worst2)[0]
+            if upper > worst2:
+                worst2 = upper
+                worst = np.sqrt(worst2)
+    return worst2
+
+
+@njit(cache=True)
+def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state):
+    """``Error_path`` (mm) of one PAHF run with ``iv`` (3,) along ``track``; inf on a miss."""
+    config, joints, frames = state.config, state.joints, state.frames
+    config[:] = initial_config
+    forward_kinematics_kernel(config, joints, frames)
+    worst2 = 0.0
+    points, targets, flags = track.points, state.targets, state.limit_flags
+    length_min, length_max, theta_max = limits
+    for k in range(points.shape[0]):
+        tip_error = pahf_step_kernel(
+            joints, frames, config, points[k], iv[0], iv[1], iv[2], length_min, length_max,
+            theta_max, targets, flags,
+        )  # fmt: skip
+        if not tip_error <= tip_tolerance:
+            return np.inf
+        worst2 = body_running_max_kernel(state, m, track, track.initial_count + k + 1,
+                                         worst2)  # fmt: skip
     return np.sqrt(worst2)
 
 
 @njit(cache=True)
-def path_error_kernel(points, track, initial_count, initial_config, length_min, length_max,
-                      theta_max, k_l, theta_rot, theta_y, samples_per_segment, tip_tolerance,
-                      config, joints, frames, targets, limits, samples, hint):  # fmt: skip
-    """``Error_path`` (mm) of one PAHF run, inf when the tip misses a point.
-
-    ``points`` (p, 3) are ``Q_1..Q_p``; ``track`` (initial_count + p, 3) the vertices of
-    ``Gamma_p``; the remaining arrays are work space of the shapes PAHF uses.
-    """
-    config[:] = initial_config
-    forward_kinematics_kernel(config, joints, frames)
-    hint[0] = 0
-    worst = 0.0
-    for k in range(points.shape[0]):
-        tip_error = pahf_step_kernel(
-            joints, frames, config, points[k], k_l, theta_rot, theta_y,
-            length_min, length_max, theta_max, targets, limits,
-        )  # fmt: skip
-        if not tip_error <= tip_tolerance:
-            return np.inf
-        backbone_kernel(config, samples_per_segment, samples)
-        worst = running_deviation_kernel(samples, track, initial_count + k + 1, worst, hint)
-    return worst
-
-
-@njit(cache=True)
-def grid_errors_kernel(points, track, initial_count, initial_config, length_min, length_max,
-                       theta_max, ivs, samples_per_segment, tip_tolerance, out):  # fmt: skip
+def grid_errors_kernel(track, initial_config, limits, ivs, m, tip_tolerance, out):
     """``Error_path`` of every IV row of ``ivs`` (g, 3) into ``out`` (g,)."""
     n = initial_config.shape[0] // 3
-    config = np.empty(3 * n)
-    joints = np.empty((n + 1, 3))
-    frames = np.empty((n + 1, 3, 3))
-    targets = np.empty((n + 1, 3))
-    limits = np.zeros(n, dtype=np.int64)
-    samples = np.empty((n * samples_per_segment, 3))
-    hint = np.zeros(1, dtype=np.int64)
+    state = RunState(np.empty(3 * n), np.empty((n + 1, 3)), np.empty((n + 1, 3, 3)),
+                     np.empty((n + 1, 3)), np.zeros(n, dtype=np.int64), np.empty(n * m),
+                     np.empty((n * m, 3), dtype=np.int64))  # fmt: skip
     for g in range(ivs.shape[0]):
-        out[g] = path_error_kernel(points, track, initial_count, initial_config, length_min,
-                                   length_max, theta_max, ivs[g, 0], ivs[g, 1], ivs[g, 2],
-                                   samples_per_segment, tip_tolerance, config, joints, frames,
-                                   targets, limits, samples, hint)  # fmt: skip
+        out[g] = path_error_kernel(track, initial_config, limits, ivs[g], m, tip_tolerance, state)
 
 
 def grid_errors(
@@ -119,16 +255,16 @@ def grid_errors(
         Errors, shape (g,), mm; inf where the run stopped at a limit.
     """
     ivs = np.ascontiguousarray(ivs, dtype=float).reshape(-1, 3)
-    for row in ivs:
-        check_iv(row)
+    bad = ~np.isfinite(ivs).all(axis=1) | ~(ivs[:, 0] >= 0.0)
+    if bad.any():  # check_iv raises the error of the first bad row (1119 calls cost ~5 ms)
+        check_iv(ivs[int(np.argmax(bad))])
     initial = robot.initial_config()
     points = np.ascontiguousarray(path.points, dtype=float)
-    track, initial_count = reference_track(initial, points, samples_per_segment)
+    vertices, initial_count = reference_track(initial, points, samples_per_segment)
+    track = PathTrack(points, polyline(vertices), edge_table(vertices), initial_count)
+    limits = Limits(robot.length_min, robot.length_max, robot.theta_max)
     out = np.empty(len(ivs))
-    grid_errors_kernel(
-        points, np.ascontiguousarray(track), initial_count, initial, robot.length_min,
-        robot.length_max, robot.theta_max, ivs, samples_per_segment, TIP_TOLERANCE_MM, out,
-    )  # fmt: skip
+    grid_errors_kernel(track, initial, limits, ivs, samples_per_segment, TIP_TOLERANCE_MM, out)
     return out
 
 
