@@ -6,8 +6,9 @@ sim3; the random set, paths 0..49 of the evaluation stream, seed 0; the held-out
 50..99), PAHF alone with both for reference, and ``optimal`` as the yardstick. The network's IV
 is the shipped sim3 model's prediction for each path (:func:`contiplan.learning.choose_iv`).
 Errors are deterministic (no time budget), so the machine's load does not change them. Prints
-Markdown tables: mean and worst ``Error_path`` ratio to ``optimal``, mean ``Error_path`` and on
-how many paths the network's IV gave the lower error.
+a Markdown table: runs completed (PAHF alone stops where a limit keeps its tip off a point),
+mean and worst ``Error_path`` ratio to ``optimal`` and mean ``Error_path`` over the completed
+runs, and on how many paths each IV gave the lower error (a stopped run counts as infinite).
 
     .venv/bin/python benchmarks/bench_iv_warm_start.py
 """
@@ -70,16 +71,17 @@ def main() -> int:
             }
             for iv_label, errors in by_iv.items():
                 other = by_iv["DEFAULT_IV" if iv_label == "network" else "network"]
-                ratios = errors / optimum
+                done = np.isfinite(errors)
+                ratios = errors[done] / optimum[done]
                 rows.append(
                     {
                         "set": label,
                         "planner": planner,
                         "iv": iv_label,
-                        "mean_ratio": float(ratios.mean()),
-                        "worst_ratio": float(ratios.max()),
-                        "mean_error_mm": float(errors.mean()),
-                        "worst_error_mm": float(errors.max()),
+                        "completed": f"{int(done.sum())}/{len(paths)}",
+                        "mean_ratio": float(ratios.mean()) if done.any() else float("nan"),
+                        "worst_ratio": float(ratios.max()) if done.any() else float("nan"),
+                        "mean_error_mm": float(errors[done].mean()) if done.any() else float("nan"),
                         "lower_error_paths": f"{int((errors < other).sum())}/{len(paths)}",
                     }
                 )

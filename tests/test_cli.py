@@ -72,6 +72,21 @@ def test_iv_from_the_command_line(tmp_path, planner):
         assert data["error_mm"] == pytest.approx(expected, abs=1e-12)
 
 
+@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
+def test_planners_that_declare_iv_model_get_the_network_iv(tmp_path, planner):
+    """Without an IV, a PCC path gets the shipped sim3 model's prediction for it."""
+    from contiplan.learning import choose_iv
+
+    robot = BUILTIN_ROBOTS["sim3"]
+    expected = choose_iv(robot, Path.from_pcc(robot, [60, 0, 0, 0, 1.2566370614, 0]))
+    assert expected.source == "model:sim3.ivmodel.npz"
+    status, target = _track(tmp_path, "--planner", planner)
+    assert status == 0
+    params = json.loads(target.read_text())["planner"]["params"]
+    assert params["iv_source"] == expected.source
+    np.testing.assert_allclose(params["iv"], expected.iv, rtol=0, atol=1e-12)
+
+
 def test_track_from_a_csv_file_and_a_toml_robot(tmp_path):
     """A TOML robot and a CSV polyline path work end to end."""
     robot = tmp_path / "arm.toml"

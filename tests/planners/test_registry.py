@@ -87,7 +87,7 @@ def test_declarations_match_constructors():
     declared = {name: planner_inputs(name) for name in planner_names()}
     assert declared["pahf"] == PlannerInputs(iv=True, iv_model=True, scene=True)
     assert declared["optimal"] == PlannerInputs(scene=True)
-    assert declared["pahf-refine"].iv and declared["pahf-refine"].scene
+    assert declared["pahf-refine"] == PlannerInputs(iv=True, iv_model=True, scene=True)
     for name in ("fabrik", "crrik", "jacobian", "pso"):
         assert declared[name] == PlannerInputs()
     for name, inputs in declared.items():

@@ -73,23 +73,19 @@ class PlannerInputs(NamedTuple):
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
-    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene, ``keeps_track``
-    when their step reads the whole track), implement ``params`` and ``_step`` and may extend
-    ``reset``.
+    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene), implement
+    ``params`` and ``_step`` and may extend ``reset``.
 
     Attributes:
         robot: The robot planned for.
         tip_tolerance_mm: A step whose tip is farther than this from ``Q_k`` did not reach it.
-        keeps_track: Whether ``step`` keeps the path points in ``track_points_`` (for planners
-            whose step needs the track ``Gamma_k``; the others keep no memory that grows with
-            the run).
-        track_points_: The path points ``Q_1..Q_k`` since the reset (empty unless
-            ``keeps_track``).
+        track_points_: The path points ``Q_1..Q_k`` since the reset, kept by the planners whose
+            step needs the whole track ``Gamma_k`` (``pso``, ``optimal``: their ``_step``
+            appends its target); empty for the others, whose memory does not grow with the run.
     """
 
     name: ClassVar[str]
     inputs: ClassVar[PlannerInputs] = PlannerInputs()
-    keeps_track: ClassVar[bool] = False
     tip_tolerance_mm: float = 1e-6
 
     def __init__(self, robot: Robot) -> None:
@@ -125,8 +121,6 @@ class Planner(abc.ABC):
             finite = False
         if not finite:
             raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        if self.keeps_track:
-            self.track_points_.append(point)
         result = self._step(point)
         self.config_ = result[0]
         return result

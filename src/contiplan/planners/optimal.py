@@ -214,7 +214,6 @@ class Optimal(Planner):
     """
 
     name = "optimal"
-    keeps_track = True  # the objective is the deviation from the whole track
     inputs = PlannerInputs(scene=True)
     tip_tolerance_mm = 1e-6
 
@@ -347,6 +346,7 @@ class Optimal(Planner):
         return q, error
 
     def _step(self, target: np.ndarray) -> StepResult:
+        self.track_points_.append(target)  # the objective is the deviation from the whole track
         robot = self.robot
         n = robot.n
         reference = step_reference(self._initial_backbone, self.track_points_)

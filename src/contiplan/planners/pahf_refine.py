@@ -49,7 +49,7 @@ from contiplan.planners._refine_kernels import (
     refine_teardown_kernel,
 )
 from contiplan.planners._refine_track import GrowingTrack
-from contiplan.planners.base import StepResult
+from contiplan.planners.base import PlannerInputs, StepResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.options import check_integer, check_nonnegative, check_positive
 from contiplan.planners.outcome import step_outcome
@@ -226,6 +226,9 @@ class PAHFRefine(PAHF):
     """
 
     name = "pahf-refine"
+    # Warm-started from the network's IV for the path, as PAHF: on the random and held-out sets
+    # it ends lower than from DEFAULT_IV on most paths (benchmarks/bench_iv_warm_start.py).
+    inputs = PlannerInputs(iv=True, iv_model=True, scene=True)
 
     def __init__(
         self,

@@ -198,7 +198,6 @@ class PSO(Planner):
     """
 
     name = "pso"
-    keeps_track = True  # the objective is the deviation from the whole track
     tip_tolerance_mm = 1e-6
 
     def __init__(
@@ -257,6 +256,7 @@ class PSO(Planner):
         self.history_ = np.empty(0)
 
     def _step(self, target: np.ndarray) -> StepResult:
+        self.track_points_.append(target)  # the objective is the deviation from the whole track
         n = self.robot.n
         previous = self.config_
         ref = step_reference(self._initial_backbone, self.track_points_)
