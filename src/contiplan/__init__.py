@@ -14,7 +14,15 @@ from contiplan.kinematics import (
     load_robot,
 )
 from contiplan.paths import Path, load_path
-from contiplan.planners import PAHF, Planner, TrackResult, make_planner, planner_names, track
+from contiplan.planners import (
+    PAHF,
+    Outcome,
+    Planner,
+    TrackResult,
+    make_planner,
+    planner_names,
+    track,
+)
 
 __version__ = "0.1.0"
 
@@ -22,6 +30,7 @@ __all__ = [
     "BUILTIN_ROBOTS",
     "PAHF",
     "ContiplanError",
+    "Outcome",
     "Path",
     "Planner",
     "Robot",
