@@ -13,20 +13,22 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from pathlib import Path as FilePath
 
 from contiplan import __version__
-from contiplan.errors import ContiplanError, InvalidInputError, PlannerError
+from contiplan.errors import ContiplanError, InvalidInputError, PlannerError, one_line
+from contiplan.safe_io import check_output_dir, check_output_file
 
 
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def _parse_numbers(text: str, count: int, what: str) -> list[float]:
+    if not isinstance(text, str):  # argparse turns a value of "--" into a list
+        raise InvalidInputError(f"{what} must be {count} comma-separated numbers")
     fields = [f.strip() for f in text.split(",")]
     try:
         values = [float(f) for f in fields]
@@ -43,6 +45,8 @@ def _parse_numbers(text: str, count: int, what: str) -> list[float]:
 
 def _parse_param(text: str) -> tuple[str, object]:
     """``KEY=VALUE`` with VALUE an int, a float, true/false, comma-separated numbers or a word."""
+    if not isinstance(text, str):  # argparse turns a value of "--" into a list
+        raise InvalidInputError("--param must be KEY=VALUE")
     key, sep, value = text.partition("=")
     if not sep or not key.strip().isidentifier():
         raise InvalidInputError(f"--param must be KEY=VALUE, got {text!r}")
@@ -70,6 +74,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     from contiplan.paths.path import load_path
     from contiplan.planners.registry import make_planner, planner_class
 
+    check_output_file(args.out, "result file")
     robot = load_robot(args.robot)
     cls = planner_class(args.planner)  # unknown names fail before any work
     params: dict[str, object] = dict(_parse_param(text) for text in args.param)
@@ -112,8 +117,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from contiplan.experiments.tables import markdown_table
     from contiplan.io import atomic_write_text, write_result
 
+    out = check_output_dir(args.out)
     results = run_demo(args.planner, args.step)
-    out = FilePath(args.out)
     for name, result in results.items():
         write_result(out / f"{name}.json", result)
     table = markdown_table(summary_rows(results))
@@ -127,6 +132,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from contiplan.experiments.registry import reproduce
 
+    check_output_dir(args.out)
     print(reproduce(args.name, args.out, progress=sys.stderr.isatty()))
     return 0
 
@@ -152,6 +158,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from contiplan.learning.training import TrainingOptions, train_model
 
+    check_output_file(args.out, "model file")
     options = TrainingOptions(output=args.output)
     model = train_model(args.data, args.out, options=options, seed=args.seed)
     print(model.summary())
@@ -167,19 +174,70 @@ def _cmd_evaluate_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from contiplan.export import TRAJECTORY_FORMAT, json_format
+    from contiplan.viz._deps import check_dpi
     from contiplan.viz.figures import plot_result
     from contiplan.viz.run import load_run
 
+    check_output_file(args.out, "figure file")
+    check_dpi(args.dpi)
+    if json_format(args.result) == TRAJECTORY_FORMAT:
+        return _plot_trajectory(args)
     run = load_run(args.result)
     out = plot_result(run, args.out, snapshots=args.snapshots, dpi=args.dpi)
     print(f"{run.label}: Error_path {run.error_mm:.3f} mm over {run.steps} steps; wrote {out}")
     return 0
 
 
+def _plot_trajectory(args: argparse.Namespace) -> int:
+    from contiplan.export import read_trajectory
+    from contiplan.viz.trajectory import plot_trajectory
+
+    data = read_trajectory(args.result)
+    out = plot_trajectory(data, args.out, dpi=args.dpi)
+    print(
+        f"{len(data['joint_names'])} actuators over {data.get('duration_s', 0):.3f} s; wrote {out}"
+    )
+    return 0
+
+
+def _cmd_trajectory(args: argparse.Namespace) -> int:
+    from contiplan.export import write_trajectory
+    from contiplan.export.files import check_suffix
+    from contiplan.io import read_result
+    from contiplan.kinematics.robot import load_robot
+    from contiplan.timing import trajectory_from_result
+
+    check_suffix(args.out)
+    check_output_file(args.out, "trajectory file")
+    robot = load_robot(args.robot)
+    result = read_result(args.result)
+    trajectory = trajectory_from_result(
+        result, robot, args.rate, source=f"result file {args.result}"
+    )
+    planner = result.get("planner", {})
+    source = {"result": str(args.result), "planner": planner.get("name")}
+    write_trajectory(args.out, trajectory, robot, args.rate, source)
+    t = trajectory
+    print(
+        f"{robot.name}: {len(t.step_times_s)} planned configurations, {len(t.joint_names)} "
+        f"actuators, {t.duration_s:.3f} s (travel bound {t.travel_bound_s:.3f} s), peak "
+        f"velocity {t.peak_velocity_fraction.max():.3f} and acceleration "
+        f"{t.peak_acceleration_fraction.max():.3f} of the limits, {len(t.time_s)} samples; "
+        f"wrote {args.out}"
+    )
+    if not t.completed:
+        print(f"note: {t.status}")
+    return 0
+
+
 def _cmd_animate(args: argparse.Namespace) -> int:
+    from contiplan.viz._deps import check_dpi
     from contiplan.viz.animation import animate_result
     from contiplan.viz.run import load_run
 
+    check_output_file(args.out, "animation file")
+    check_dpi(args.dpi)
     run = load_run(args.result)
     out = animate_result(
         run, args.out, fps=args.fps, max_frames=args.max_frames, dpi=args.dpi,
@@ -260,12 +318,27 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation paths")
     evaluate.set_defaults(func=_cmd_evaluate_model)
 
-    plot = commands.add_parser("plot", help="figure of a run: 3D and top views, deviation")
-    plot.add_argument("result", help="result JSON file (contiplan.track/1)")
+    plot = commands.add_parser(
+        "plot", help="figure of a run (3D and top views, deviation) or of a trajectory"
+    )
+    plot.add_argument("result", help="contiplan.track/1 or contiplan.trajectory/1 JSON file")
     plot.add_argument("--out", required=True, help="figure file: .png, .svg, .pdf or .jpg")
     plot.add_argument("--snapshots", type=int, default=5, help="robot postures drawn (default 5)")
     plot.add_argument("--dpi", type=float, default=100.0, help="resolution (default 100)")
     plot.set_defaults(func=_cmd_plot)
+
+    trajectory = commands.add_parser(
+        "trajectory", help="time-optimal actuator trajectory of a result, within the limits"
+    )
+    trajectory.add_argument("result", help="result JSON file (contiplan.track/1)")
+    trajectory.add_argument(
+        "--robot", required=True, help="robot TOML with [segment.actuation] and [segment.limits]"
+    )
+    trajectory.add_argument("--out", required=True, help="trajectory file: .json, .csv or .mcap")
+    trajectory.add_argument(
+        "--rate", type=float, default=100.0, help="samples per second (default 100)"
+    )
+    trajectory.set_defaults(func=_cmd_trajectory)
 
     animate = commands.add_parser("animate", help="animation of a run (.gif, or .mp4 with ffmpeg)")
     animate.add_argument("result", help="result JSON file (contiplan.track/1)")
@@ -294,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except ContiplanError as exc:
-        print(f"contiplan: error: {exc}", file=sys.stderr)
+        print(f"contiplan: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("contiplan: interrupted", file=sys.stderr)

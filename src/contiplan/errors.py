@@ -6,6 +6,17 @@ The command line turns any ``ContiplanError`` into one line on stderr and exit s
 from __future__ import annotations
 
 
+def one_line(message: object) -> str:
+    """``message`` as one printable line: line breaks and other control characters escaped.
+
+    Error messages quote user input (file names, values), which may hold newlines.
+    """
+    text = str(message)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class ContiplanError(Exception):
     """Base of every domain error raised by contiplan."""
 
@@ -36,6 +47,26 @@ class FileFormatError(ContiplanError):
 
 class SceneError(InvalidInputError):
     """An obstacle scene is invalid (sizes, unknown tables, overlap with the robot's start)."""
+
+
+class TrajectoryError(InvalidInputError):
+    """A plan cannot be turned into a trajectory (missing limits, another robot, bad rate)."""
+
+
+class ActuatorLimitError(TrajectoryError):
+    """A plan needs an actuator beyond its position limits.
+
+    Attributes:
+        actuator: The actuator's name, e.g. ``seg3_tendon2``.
+        step: Index of the planned configuration (0 = the start) at or after which it happens;
+            -1 for an online target.
+        value: The position it needs, mm from ``C_init``.
+        limit: The limit it passes, mm.
+    """
+
+    def __init__(self, message: str, actuator: str, step: int, value: float, limit: float):
+        super().__init__(message)
+        self.actuator, self.step, self.value, self.limit = actuator, step, value, limit
 
 
 class MissingDependencyError(ContiplanError):

@@ -1,6 +1,6 @@
 """The grid of auxiliary-point parameters ``IV = [k_L, theta_rot, theta_y]`` searched per path.
 
-Geometry behind the choice (SPEC 5): the auxiliary offset ``F(theta_rot) G(theta_y) n`` is
+Geometry (docs/conventions.md#eqs-3-5-auxiliary-point): the offset ``F(theta_rot) G(theta_y) n`` is
 ``cos(theta_y) n + sin(theta_y) (cos(theta_rot) e1 + sin(theta_rot) e2)`` in the frame
 ``(e1, e2, n)`` with ``n`` the step direction and ``e1`` the tilt direction in plane alpha. So
 ``(theta_y, theta_rot)`` are spherical angles of a direction around ``n`` and
@@ -28,6 +28,10 @@ DEFAULT_K_L = (0.0, 2.0, 3.0, 4.5, 6.5, 9.0, 12.5, 17.0, 23.0, 31.0, 42.0, 60.0,
 SIM3_MEAN_LENGTH_MIN_MM = 170.0 / 3.0
 DEFAULT_THETA_ROT_COUNT = 12
 DEFAULT_THETA_Y_COUNT = 9
+
+
+# Most IVs a grid may span (the default has 1119); bounds every per-IV array.
+MAX_GRID_IVS = 100_000
 
 
 def _sorted_unique(values: object, what: str) -> tuple[float, ...]:
@@ -68,6 +72,8 @@ class IVGrid:
             raise InvalidInputError("theta_rot values must lie in [0, 2*pi)")
         if theta_y[0] < 0 or theta_y[-1] > math.pi + 1e-12:
             raise InvalidInputError("theta_y values must lie in [0, pi]")
+        if len(k_l) * len(theta_rot) * len(theta_y) > MAX_GRID_IVS:
+            raise InvalidInputError(f"an IV grid has at most {MAX_GRID_IVS} IVs")
         object.__setattr__(self, "k_l", k_l)
         object.__setattr__(self, "theta_rot", theta_rot)
         object.__setattr__(self, "theta_y", theta_y)

@@ -1,4 +1,4 @@
-"""``optimal``: the offline reference planner (SPEC 4 and 7), per-step constrained minimisation.
+"""``optimal``: the offline reference (docs/conventions.md#baselines), per-step minimisation.
 
 At step k it solves
 
@@ -50,7 +50,7 @@ from contiplan.planners.objective import (
     project_tip_kernel,
     step_reference,
 )
-from contiplan.planners.options import check_integer, missed_step_result
+from contiplan.planners.options import MAX_SEED, check_integer, missed_step_result
 from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
@@ -227,7 +227,7 @@ class Optimal(Planner):
         scene: object = None,
     ) -> None:
         self.starts = check_integer(starts, "starts", 1)
-        self.seed = check_integer(seed, "seed", 0)
+        self.seed = check_integer(seed, "seed", 0, MAX_SEED)
         self.max_iterations = check_integer(max_iterations, "max_iterations", 1)
         self.samples_per_segment = check_integer(samples_per_segment, "samples_per_segment", 2)
         self._work_r = np.empty((3, 3))

@@ -1,11 +1,11 @@
-"""PAHF: path-adaptive head-following with auxiliary points (paper 2.2, SPEC 5).
+"""PAHF: path-adaptive head-following with auxiliary points (docs/conventions.md#pahf-update).
 
 One update puts the tip on ``Q_k`` and moves each joint ``P_{i-1}`` (i = n..2) towards the
 auxiliary point ``P_Mi = P_i + k_L F(theta_rot) G(theta_y) (P'_i - P_i)`` by
 ``k_{i-1} |P'_i - P_i|``, ``k_{i-1} = (L_1 + .. + L_{i-1}) / (L_1 + .. + L_i)``; then the arcs
 through the moved joints are refitted within the limits.
 
-Interpretations (SPEC 5): ``G`` tilts the step vector by ``theta_y`` inside the plane through it
+See docs/conventions.md#pahf-update: ``G`` tilts the step by ``theta_y`` in the plane through it
 and the base z axis; ``F`` is Rodrigues' rotation by ``theta_rot`` about the step direction; the
 paper's circular ``k_direction`` is +1 when ``(P_Mi - P_{i-1}) . (P'_i - P_i) >= 0``, else -1.
 """
@@ -30,6 +30,10 @@ from contiplan.planners.registry import register
 DEFAULT_IV = (8.0, math.pi, 5 * math.pi / 8)
 
 _TINY = 1e-12
+# Largest k_L and IV angle (rad) accepted: far beyond any useful IV (the grid stops at k_L =
+# 150), small enough that the auxiliary points stay far from overflow.
+MAX_K_L = 1e6
+MAX_IV_ANGLE = 1e3
 
 _new_tuple = tuple.__new__
 _OK = Outcome.OK
@@ -144,15 +148,16 @@ def pahf_packed_step_kernel(values, points, frames, target):
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
-    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``k_L >= 0``.
+    """Validate ``IV = [k_L, theta_rot, theta_y]``: three finite numbers, ``0 <= k_L <= MAX_K_L``.
 
-    ``k_L = 0`` is valid (the auxiliary point is the joint itself; the IV grid includes it).
+    ``k_L = 0`` is valid (the auxiliary point is the joint itself; the IV grid includes it). The
+    angles (rad) are at most :data:`MAX_IV_ANGLE` in size.
     """
     try:
         items = list(iv)  # type: ignore[call-overload]
         # float() would read a text character by character, and True as 1
         if isinstance(iv, str | bytes) or any(isinstance(v, bool | str | bytes) for v in items):
-            raise TypeError
+            raise TypeError("a string is not an IV")
         values = tuple(float(v) for v in items)
     except (TypeError, ValueError):
         raise PlannerError(
@@ -162,8 +167,10 @@ def check_iv(iv: object) -> tuple[float, float, float]:
         raise PlannerError(f"IV must be three numbers k_L, theta_rot, theta_y; got {len(values)}")
     if not all(math.isfinite(v) for v in values):
         raise PlannerError("IV values must be finite")
-    if values[0] < 0:
-        raise PlannerError(f"k_L must be non-negative, got {values[0]}")
+    if not 0 <= values[0] <= MAX_K_L:
+        raise PlannerError(f"k_L must be in [0, {MAX_K_L:g}], got {values[0]:g}")
+    if max(abs(values[1]), abs(values[2])) > MAX_IV_ANGLE:
+        raise PlannerError(f"IV angles must be at most {MAX_IV_ANGLE:g} rad in size")
     return values  # type: ignore[return-value]
 
 
@@ -176,7 +183,7 @@ class PAHF(JointStatePlanner):
         iv: ``[k_L, theta_rot, theta_y]`` (k_L dimensionless, angles in rad); default
             :data:`DEFAULT_IV`.
         scene: Obstacles (:class:`contiplan.obstacles.Scene`); when given, every update is
-            followed by the local posture adjustment (SPEC 6, :mod:`contiplan.obstacles`).
+            followed by the local posture adjustment (docs/conventions.md#posture-adjustment).
         control_points: Control points a segment for the adjustment (even); default 20.
         max_adjust_iterations: Bound on adjustment corrections a step; default 50.
         iv_source: Where the IV came from, recorded in ``params`` (e.g. ``"given"``,

@@ -1,7 +1,7 @@
 """Obstacle primitives as the drawing code sees them: spheres, capsules, axis-aligned boxes.
 
 The viewer and the figures draw a plain tuple of these; :func:`shapes_from_scene` builds it from
-the ``scene`` entry a result file may carry (SPEC 8's scene layout: ``[[sphere]]`` with
+the ``scene`` entry a result file may carry (docs/conventions.md#scene-file: ``[[sphere]]`` with
 ``center``, ``radius``; ``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with
 ``center``, ``size``), so hooking up another source of obstacles means producing that list.
 Lengths in mm.
@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import FileFormatError
+from contiplan.paths.path import MAX_COORDINATE_MM
 
 
 def _vector(value: object, what: str) -> np.ndarray:
@@ -24,18 +25,20 @@ def _vector(value: object, what: str) -> np.ndarray:
         vector = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise FileFormatError(f"{what} must be three numbers, got {value!r}") from None
-    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
-        raise FileFormatError(f"{what} must be three finite numbers, got {value!r}")
+    if vector.shape != (3,) or not np.all(np.abs(vector) <= MAX_COORDINATE_MM):
+        raise FileFormatError(
+            f"{what} must be three numbers of at most {MAX_COORDINATE_MM:g} mm, got {value!r:.60}"
+        )
     vector.setflags(write=False)
     return vector
 
 
 def _length(value: object, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise FileFormatError(f"{what} must be a number, got {value!r}")
+        raise FileFormatError(f"{what} must be a number, got {value!r:.60}")
     number = float(value)
-    if not math.isfinite(number) or number < 0:
-        raise FileFormatError(f"{what} must be a finite non-negative number, got {value!r}")
+    if not 0 <= number <= MAX_COORDINATE_MM:
+        raise FileFormatError(f"{what} must be in [0, {MAX_COORDINATE_MM:g}] mm, got {value!r}")
     return number
 
 
@@ -121,7 +124,7 @@ def _shape_from_table(kind: str, table: object) -> Shape:
 def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
     """Obstacle primitives from a scene description.
 
-    Accepted layouts: SPEC 8's tables, ``{"sphere": [...], "capsule": [...], "box": [...]}``
+    Accepted layouts: the scene file's tables, ``{"sphere": [...], "capsule": [...], "box": [...]}``
     (plural names too), or a list of entries each with a ``"type"`` (or ``"kind"``) key.
     Unknown top-level keys (``safe_distance``, a name) are ignored.
 
