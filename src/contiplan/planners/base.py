@@ -38,7 +38,8 @@ class StepResult(NamedTuple):
         outcome: :attr:`Outcome.OK` when the tip is within the planner's ``tip_tolerance_mm``
             of ``Q_k``; else :attr:`Outcome.LIMIT` or :attr:`Outcome.NOT_CONVERGED`.
         limit_flags: Per-segment ``LIMIT_*`` bit masks (n,) int64 of the limits the answer
-            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none.
+            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none (then possibly one
+            read-only array shared by several results).
     """
 
     config: np.ndarray
@@ -184,7 +185,8 @@ class JointStatePlanner(Planner):
         _joints: Joint points ``P_0..P_n`` of ``_config``, shape (n+1, 3), mm.
         _frames: Frames at the joint points, shape (n+1, 3, 3).
         _scratch: Scratch points (n+1, 3), mm (PAHF's moved joints).
-        _limits: Per-segment ``LIMIT_*`` bit masks (n,) of the last arc fit.
+        _limits: Per-segment ``LIMIT_*`` bit masks (n,) for the kernels that write them (the
+            iterative planners; PAHF keeps its masks as floats in ``_parameters``).
         _no_limits: Read-only zero masks (n,), shared by the results of steps with no limit.
     """
 
