@@ -152,7 +152,7 @@ def planner_iv(
 
     Raises:
         PlannerError: An IV or a model for a planner that takes no IV, both at once, or an
-            invalid IV (not three finite numbers, ``k_L < 0``).
+            invalid IV (:func:`~contiplan.planners.pahf.check_iv`).
         ModelError: The model file is unreadable or made for another robot.
     """
     inputs = planner_class.inputs

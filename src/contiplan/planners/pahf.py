@@ -22,7 +22,7 @@ from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult, chain_views
-from contiplan.planners.outcome import Outcome, step_outcome
+from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
 # Used when no IV is given and no trained model is available: the grid IV with the lowest mean
@@ -246,6 +246,9 @@ class PAHF(JointStatePlanner):
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
         flags = self._limit_codes.astype(np.int64) if limited else self._no_limits
-        outcome = _OK if tip_error <= self.tip_tolerance_mm else step_outcome(tip_error, 0.0, flags)
+        if tip_error <= self.tip_tolerance_mm:
+            outcome = _OK
+        else:
+            outcome = Outcome.LIMIT if limited else Outcome.NOT_CONVERGED
         # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
         return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags))
