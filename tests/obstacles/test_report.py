@@ -8,12 +8,11 @@ import pytest
 from contiplan.errors import SceneError
 from contiplan.obstacles.clearance import body_clearance, clearance_profile
 from contiplan.obstacles.loading import load_scene
-from contiplan.obstacles.report import accepts_scene, path_blockage
+from contiplan.obstacles.report import path_blockage
 from contiplan.obstacles.scene import Box, Scene, Sphere
 from contiplan.paths.path import Path
 from contiplan.planners.outcome import Outcome, Stop
 from contiplan.planners.pahf import PAHF
-from contiplan.planners.registry import planner_class
 from contiplan.scenarios import SIM3_PATHS
 
 
@@ -87,12 +86,6 @@ def test_overlap_with_start_raises(sim3, path4):
             PAHF(sim3).track(path4, scene=scene)
         with pytest.raises(SceneError):
             path_blockage(scene, sim3, sim3.initial_config(), path4.points)
-
-
-def test_accepts_scene():
-    """Planners that take a scene are told apart from those that do not."""
-    assert accepts_scene(planner_class("pahf"))
-    assert not accepts_scene(planner_class("fabrik"))
 
 
 def test_params_round_trip(sim3, path4):

@@ -83,12 +83,6 @@ def clearance_report(scene: Scene, planner: Any, configs: np.ndarray) -> dict[st
     }
 
 
-def accepts_scene(planner_class: type) -> bool:
-    """Whether a planner class takes a ``scene`` option (and so acts on obstacles), as it
-    declares in ``inputs`` (:class:`contiplan.planners.base.PlannerInputs`)."""
-    return bool(planner_class.inputs.scene)
-
-
 def clearance_summary(result: Any) -> str:
     """``, min clearance x mm, k adjusted steps`` for the command line's one-line report."""
     extra = result.extra
