@@ -13,6 +13,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path as FilePath
 
 from contiplan import __version__
 from contiplan.errors import ContiplanError, InvalidInputError, PlannerError, one_line
@@ -247,15 +248,86 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view_live(args: argparse.Namespace) -> int:
+    from contiplan.serving.session import Session
+    from contiplan.viz.live import LiveViewer
+
+    session = Session(**_session_options(args))
+    viewer = LiveViewer(session, rate_hz=args.rate, record_path=args.out).start(port=args.port)
+    print(
+        f"live {session.planner.name} on {session.robot.name} at {viewer.url}; Record writes "
+        f"{args.out} (Ctrl-C to stop)",
+        flush=True,
+    )
+    viewer.wait()
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from contiplan.viz.run import load_run
     from contiplan.viz.viewer import serve
 
+    live_only = [f"--{n}" for n in ("robot", "obstacles") if getattr(args, n) is not None]
+    if args.live:
+        if args.results:
+            raise InvalidInputError("view --live takes no result files")
+        if args.robot is None:
+            raise InvalidInputError("view --live needs --robot")
+        return _cmd_view_live(args)
+    if not args.results:
+        raise InvalidInputError("view needs result file(s), or --live --robot R")
+    if live_only or args.param:
+        raise InvalidInputError(f"{', '.join(live_only or ['--param'])} applies to view --live")
     runs = [load_run(path) for path in args.results]
     viewer = serve(runs, port=args.port)
     print(f"viewer of {len(runs)} run(s) at {viewer.url} (Ctrl-C to stop)", flush=True)
     viewer.wait()
     return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from contiplan.serving.server import CurveKeys, Server
+
+    curve = None
+    if args.curve_secret is not None or args.curve_clients is not None:
+        if args.curve_secret is None or args.curve_clients is None:
+            raise InvalidInputError("CURVE needs both --curve-secret and --curve-clients")
+        curve = CurveKeys(FilePath(args.curve_secret), FilePath(args.curve_clients))
+    server = Server(
+        **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
+        allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
+        target_period_s=args.target_period,
+    )  # fmt: skip
+
+    def announce(endpoint: str) -> None:
+        print(f"serving {args.planner} on {endpoint} (SIGTERM or Ctrl-C to stop)", flush=True)
+
+    server.serve_until_signalled(announce)
+    return 0
+
+
+def _session_arguments(parser: argparse.ArgumentParser, note: str, robot_required: bool) -> None:
+    """The options of a steering session (serve, view --live)."""
+    parser.add_argument("--robot", required=robot_required, help=f"{note}sim3, proto2 or a TOML")
+    parser.add_argument("--planner", default="pahf-refine", help=f"{note}planner (pahf-refine)")
+    parser.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help=f"{note}planner option (repeatable)",
+    )  # fmt: skip
+    parser.add_argument("--obstacles", help=f"{note}scene TOML file")
+    parser.add_argument("--step", type=float, default=2.0, help=f"{note}path step in mm (2)")
+
+
+def _session_options(args: argparse.Namespace) -> dict[str, object]:
+    """Session keyword arguments (robot, planner, scene, params, step_mm) from the options."""
+    scene = None
+    if args.obstacles is not None:
+        from contiplan.obstacles.loading import load_scene
+
+        scene = load_scene(args.obstacles)
+    params = dict(_parse_param(text) for text in args.param)
+    return {"robot": args.robot, "planner": args.planner, "scene": scene, "params": params,
+            "step_mm": args.step}  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -349,9 +421,30 @@ def build_parser() -> argparse.ArgumentParser:
     animate.set_defaults(func=_cmd_animate)
 
     view = commands.add_parser("view", help="interactive 3D viewer in the browser (localhost)")
-    view.add_argument("results", nargs="+", help="result JSON file(s), shown side by side")
+    view.add_argument("results", nargs="*", help="result JSON file(s), shown side by side")
     view.add_argument("--port", type=int, default=8080, help="port on 127.0.0.1 (default 8080)")
+    view.add_argument("--live", action="store_true", help="steer a robot: drag the target")
+    _session_arguments(view, "--live: ", robot_required=False)
+    view.add_argument("--rate", type=float, default=20.0, help="--live: path points a second")
+    view.add_argument("--out", default="live-run.json", help="--live: file Record writes")
     view.set_defaults(func=_cmd_view)
+
+    serve = commands.add_parser(
+        "serve", help="steer a robot over ZeroMQ: a session a client (docs/serving.md)"
+    )
+    _session_arguments(serve, "", robot_required=True)
+    serve.add_argument("--bind", default="tcp://127.0.0.1:5555", help="ZeroMQ endpoint")
+    serve.add_argument(
+        "--idle-timeout", type=float, default=60.0, help="free a silent client's session (s)"
+    )
+    serve.add_argument(
+        "--allow-remote", action="store_true", help="allow a non-loopback --bind (CURVE only)"
+    )
+    serve.add_argument("--curve-secret", help="the server's .key_secret file (zmq.auth)")
+    serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
+    serve.add_argument("--cycle", type=float, default=0.001, help="set-point cycle in s (0.001)")
+    serve.add_argument("--target-period", type=float, help="s between a client's steps")
+    serve.set_defaults(func=_cmd_serve)
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper")
     reproduce.add_argument("name", help="table2, table3, table4, fig7, fig8 or fig9")

@@ -157,7 +157,7 @@ def check_iv(iv: object) -> tuple[float, float, float]:
         items = list(iv)  # type: ignore[call-overload]
         # float() would read a text character by character, and True as 1
         if isinstance(iv, str | bytes) or any(isinstance(v, bool | str | bytes) for v in items):
-            raise TypeError("a string is not an IV")
+            raise TypeError
         values = tuple(float(v) for v in items)
     except (TypeError, ValueError):
         raise PlannerError(
