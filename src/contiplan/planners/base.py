@@ -38,7 +38,8 @@ class StepResult(NamedTuple):
         outcome: :attr:`Outcome.OK` when the tip is within the planner's ``tip_tolerance_mm``
             of ``Q_k``; else :attr:`Outcome.LIMIT` or :attr:`Outcome.NOT_CONVERGED`.
         limit_flags: Per-segment ``LIMIT_*`` bit masks (n,) int64 of the limits the answer
-            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none.
+            sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none (then possibly one
+            read-only array shared by several results).
     """
 
     config: np.ndarray
@@ -73,23 +74,19 @@ class PlannerInputs(NamedTuple):
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
-    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene, ``keeps_track``
-    when their step reads the whole track), implement ``params`` and ``_step`` and may extend
-    ``reset``.
+    Subclasses set ``name`` (and ``inputs`` when they take an IV or a scene), implement
+    ``params`` and ``_step`` and may extend ``reset``.
 
     Attributes:
         robot: The robot planned for.
         tip_tolerance_mm: A step whose tip is farther than this from ``Q_k`` did not reach it.
-        keeps_track: Whether ``step`` keeps the path points in ``track_points_`` (for planners
-            whose step needs the track ``Gamma_k``; the others keep no memory that grows with
-            the run).
-        track_points_: The path points ``Q_1..Q_k`` since the reset (empty unless
-            ``keeps_track``).
+        track_points_: The path points ``Q_1..Q_k`` since the reset, kept by the planners whose
+            step needs the whole track ``Gamma_k`` (``pso``, ``optimal``: their ``_step``
+            appends its target); empty for the others, whose memory does not grow with the run.
     """
 
     name: ClassVar[str]
     inputs: ClassVar[PlannerInputs] = PlannerInputs()
-    keeps_track: ClassVar[bool] = False
     tip_tolerance_mm: float = 1e-6
 
     def __init__(self, robot: Robot) -> None:
@@ -125,8 +122,6 @@ class Planner(abc.ABC):
             finite = False
         if not finite:
             raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        if self.keeps_track:
-            self.track_points_.append(point)
         result = self._step(point)
         self.config_ = result[0]
         return result
@@ -190,7 +185,8 @@ class JointStatePlanner(Planner):
         _joints: Joint points ``P_0..P_n`` of ``_config``, shape (n+1, 3), mm.
         _frames: Frames at the joint points, shape (n+1, 3, 3).
         _scratch: Scratch points (n+1, 3), mm (PAHF's moved joints).
-        _limits: Per-segment ``LIMIT_*`` bit masks (n,) of the last arc fit.
+        _limits: Per-segment ``LIMIT_*`` bit masks (n,) for the kernels that write them (the
+            iterative planners; PAHF keeps its masks as floats in ``_parameters``).
         _no_limits: Read-only zero masks (n,), shared by the results of steps with no limit.
     """
 
