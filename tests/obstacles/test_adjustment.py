@@ -62,7 +62,7 @@ def test_transfer_matches_the_paper(n, m):
     expected = paper_transfer(pushes, m)
     got = np.empty((n + 1, 3))
     inside = joint_corrections_kernel(controls, robot.radius, m, scene.safe_distance,
-                                      *scene.arrays, got)  # fmt: skip
+                                      scene.arrays, got)  # fmt: skip
     assert inside > 0
     np.testing.assert_allclose(got, expected, atol=1e-9)
     assert np.all(got[0] == 0) and np.all(got[n] == 0)

@@ -15,9 +15,10 @@ from contiplan.obstacles.clearance import body_clearance
 from contiplan.obstacles.scene import Scene, Sphere
 from contiplan.paths.path import Path
 from contiplan.planners._refine_kernels import (
-    chain_kernel,
+    Iterate,
+    chain_iterate_kernel,
     inverse_spd_kernel,
-    make_state,
+    new_minimax_scratch,
     positions_kernel,
     sample_jacobian_kernel,
 )
@@ -152,7 +153,9 @@ def test_minimax_step_matches_a_general_solver():
         root = rng.normal(size=(size, size))
         curvature = root @ root.T + 0.5 * np.eye(size)
         step, weights = np.empty(size), np.empty(count)
-        minimax_step_kernel(gradients, values, count, np.linalg.inv(curvature), step, weights)
+        scratch = new_minimax_scratch(size // 3 + 1, count)  # room for `size` variables
+        minimax_step_kernel(gradients, values, count, size, np.linalg.inv(curvature), step,
+                            weights, scratch)  # fmt: skip
 
         def model(s, g=gradients, v=values, c=curvature):
             return np.max(v + g @ s) + 0.5 * s @ c @ s
@@ -388,6 +391,21 @@ def test_nearest_search_matches_brute_force():
     np.testing.assert_allclose(local_residuals[top], residuals[top], atol=1e-9)
 
 
+def _iterate(n: int, m: int) -> tuple[Iterate, dict[str, np.ndarray]]:
+    """An iterate (n segments, m samples a segment) whose arrays the test holds (the compiled
+    record shares them)."""
+    total = n * (m - 1)
+    arrays = {
+        "x": np.zeros(3 * (n - 1)), "config": np.zeros(3 * n), "q": np.zeros(3 * n),
+        "local_r": np.zeros((n, 3, 3)), "local_p": np.zeros((n, 3)),
+        "local_dr": np.zeros((n, 3, 3, 3)), "local_dp": np.zeros((n, 3, 3)),
+        "world_r": np.zeros((n + 1, 3, 3)), "world_o": np.zeros((n + 1, 3)),
+        "samples": np.zeros((total, 3)), "dist2": np.zeros(total),
+        "residuals": np.zeros((total, 3)), "hints": np.zeros(total, dtype=np.int64),
+    }  # fmt: skip
+    return Iterate(*arrays.values()), arrays
+
+
 def test_samples_and_jacobian_match_the_curvature_module():
     """Positions and per-sample Jacobian rows equal those of ``backbone_jacobian``."""
     rng = np.random.default_rng(5)
@@ -395,14 +413,15 @@ def test_samples_and_jacobian_match_the_curvature_module():
         q = np.concatenate([rng.uniform(20, 90, n), rng.uniform(-1.2, 1.2, 2 * n)])
         q[n] = q[2 * n] = 0.0  # one straight segment
         samples, jacobian = backbone_jacobian(q, m)
-        state = make_state(n, m)
-        chain_kernel(q, *state[3:9])
+        it, arrays = _iterate(n, m)
+        arrays["q"][:] = q
+        chain_iterate_kernel(it)
         got = np.empty_like(samples)
-        positions_kernel(q, m, state[7], state[8], got)
+        positions_kernel(q, m, arrays["world_r"], arrays["world_o"], got)
         np.testing.assert_allclose(got, samples, atol=1e-10)
         rows = np.empty((3, 3 * n))
         for s in range(len(samples)):
-            sample_jacobian_kernel(q, m, s, *state[3:8], rows)
+            sample_jacobian_kernel(it, m, s, rows)
             np.testing.assert_allclose(rows, jacobian[s], atol=1e-9)
 
 
@@ -411,10 +430,10 @@ def test_small_spd_inverse():
     rng = np.random.default_rng(7)
     a = rng.normal(size=(6, 6))
     matrix = a @ a.T + 0.1 * np.eye(6)
-    out = np.empty((6, 6))
-    assert inverse_spd_kernel(matrix, out)
+    out, low = np.empty((6, 6)), np.empty((6, 6))
+    assert inverse_spd_kernel(matrix, 6, out, low)
     np.testing.assert_allclose(out, np.linalg.inv(matrix), rtol=1e-10)
-    assert not inverse_spd_kernel(-matrix, out)
+    assert not inverse_spd_kernel(-matrix, 6, out, low)
 
 
 def test_deviations_of_a_run_use_the_metric_track(sim3):

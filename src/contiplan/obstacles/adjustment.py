@@ -22,12 +22,14 @@ one-segment robot cannot be adjusted (both ends of its only segment are fixed).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from contiplan.errors import PlannerError, SceneError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
+from contiplan.kinematics.limits import robot_limits
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.obstacles.clearance import body_clearances, point_distance_kernel
@@ -46,13 +48,39 @@ INSIDE_TOLERANCE_MM = 1e-3
 ADJUST_CLEAR, ADJUST_LIMIT, ADJUST_BOUND = 0, 1, 2
 
 
+class AdjustOptions(NamedTuple):
+    """Options of :func:`adjust_posture_kernel`: ``control_points`` (m a segment),
+    ``safe_distance`` (mm), ``max_iterations`` (corrections a step) and ``max_gain`` (the
+    largest over-relaxation of a correction)."""
+
+    control_points: int
+    safe_distance: float
+    max_iterations: int
+    max_gain: float
+
+
+class AdjustScratch(NamedTuple):
+    """Scratch of :func:`adjust_posture_kernel`: ``controls`` (n m, 3), ``corrections`` and
+    ``targets`` (n+1, 3), a trial state ``trial_config`` (3n,), ``trial_joints`` (n+1, 3),
+    ``trial_frames`` (n+1, 3, 3) and the arc fit's ``limit_codes`` (n,) int64."""
+
+    controls: np.ndarray
+    corrections: np.ndarray
+    targets: np.ndarray
+    trial_config: np.ndarray
+    trial_joints: np.ndarray
+    trial_frames: np.ndarray
+    limit_codes: np.ndarray
+
+
 @njit(cache=True)
-def joint_corrections_kernel(controls, segment_radii, m, safe, primitives, radii, triangles,
-                             meshes, corrections):  # fmt: skip
+def joint_corrections_kernel(controls, segment_radii, m, safe, scene, corrections):
     """Joint corrections ``N_0..N_n`` (n+1, 3) from the control points (n*m, 3) (Eqs. 13-17).
 
-    Returns the number of control points (fixed ends excluded) inside ``safe``.
+    ``scene``: the :class:`~contiplan.obstacles.scene.SceneArrays`. Returns the number of
+    control points (fixed ends excluded) inside ``safe``.
     """
+    primitives, radii, triangles, meshes = scene
     n = corrections.shape[0] - 1
     corrections[:, :] = 0.0
     normal = np.empty(3)
@@ -93,25 +121,28 @@ def joint_corrections_kernel(controls, segment_radii, m, safe, primitives, radii
 
 
 @njit(cache=True)
-def adjust_posture_kernel(joints, frames, config, segment_radii, m, safe, max_iterations,
-                          max_gain, length_min, length_max, theta_max, primitives, radii, triangles,
-                          meshes, controls, corrections, targets, trial_config, trial_joints,
-                          trial_frames, limits):  # fmt: skip
+def adjust_posture_kernel(joints, frames, config, segment_radii, limits, scene, options,
+                          scratch):  # fmt: skip
     """Adjust ``joints`` (n+1, 3), ``frames`` (n+1, 3, 3) and ``config`` (3n,) in place.
 
-    The other arrays are scratch: ``controls`` (n*m, 3), ``corrections`` and ``targets``
-    (n+1, 3), ``trial_*`` like the state, ``limits`` (n,).
+    ``segment_radii`` (n,) mm; ``limits``: :class:`~contiplan.kinematics.limits.Limits`;
+    ``scene``: :class:`~contiplan.obstacles.scene.SceneArrays`; ``options``:
+    :class:`AdjustOptions`; ``scratch``: :class:`AdjustScratch`.
 
     Returns:
         ``(iterations, outcome)``: corrections applied, and ``ADJUST_CLEAR`` (no control point
         inside ``safe``), ``ADJUST_LIMIT`` (a limit kept the tip from staying), or
         ``ADJUST_BOUND`` (still inside after ``max_iterations``).
     """
+    m, safe, max_iterations, max_gain = options
+    length_min, length_max, theta_max = limits
+    controls, corrections, targets = scratch.controls, scratch.corrections, scratch.targets
+    trial_config, trial_joints = scratch.trial_config, scratch.trial_joints
+    trial_frames, codes = scratch.trial_frames, scratch.limit_codes
     n = config.shape[0] // 3
     if n < 2:
         backbone_kernel(config, m, controls)
-        inside = joint_corrections_kernel(controls, segment_radii, m, safe, primitives, radii,
-                                          triangles, meshes, corrections)  # fmt: skip
+        inside = joint_corrections_kernel(controls, segment_radii, m, safe, scene, corrections)
         return 0, ADJUST_CLEAR if inside == 0 else ADJUST_LIMIT
     iterations = 0
     # The tip is compared with where it was on entry, so that accepted refits cannot drift.
@@ -124,8 +155,7 @@ def adjust_posture_kernel(joints, frames, config, segment_radii, m, safe, max_it
     gain = 1.0
     while True:
         backbone_kernel(config, m, controls)
-        inside = joint_corrections_kernel(controls, segment_radii, m, safe, primitives, radii,
-                                          triangles, meshes, corrections)  # fmt: skip
+        inside = joint_corrections_kernel(controls, segment_radii, m, safe, scene, corrections)
         if inside == 0:
             return iterations, ADJUST_CLEAR
         if iterations >= max_iterations:
@@ -161,7 +191,7 @@ def adjust_posture_kernel(joints, frames, config, segment_radii, m, safe, max_it
                 trial_config[:] = config
                 fit_configuration_kernel(targets, length_min, length_max, theta_max,
                                          trial_config, trial_joints, trial_frames,
-                                         limits)  # fmt: skip
+                                         codes)  # fmt: skip
                 ex = trial_joints[n, 0] - tip_x
                 ey = trial_joints[n, 1] - tip_y
                 ez = trial_joints[n, 2] - tip_z
@@ -244,14 +274,14 @@ class PostureAdjuster:
         n, m = self.robot.n, self.control_points
         self.max_gain = float(m) if self.max_gain < 0 else max(1.0, float(self.max_gain))
         self._radii = self.robot.radius
-        self._limits = (self.robot.length_min, self.robot.length_max, self.robot.theta_max)
-        self._controls = np.empty((n * m, 3))
-        self._corrections = np.empty((n + 1, 3))
-        self._targets = np.empty((n + 1, 3))
-        self._trial_config = np.empty(3 * n)
-        self._trial_joints = np.empty((n + 1, 3))
-        self._trial_frames = np.empty((n + 1, 3, 3))
-        self._codes = np.zeros(n, dtype=np.int64)
+        self._limits = robot_limits(self.robot)
+        self._options = AdjustOptions(
+            m, float(self.scene.safe_distance), self.max_iterations, self.max_gain
+        )
+        self._scratch = AdjustScratch(
+            np.empty((n * m, 3)), np.empty((n + 1, 3)), np.empty((n + 1, 3)), np.empty(3 * n),
+            np.empty((n + 1, 3)), np.empty((n + 1, 3, 3)), np.zeros(n, dtype=np.int64),
+        )  # fmt: skip
         self.iterations_: list[int] = []
         self.outcomes_: list[int] = []
 
@@ -277,12 +307,15 @@ class PostureAdjuster:
             The number of corrections applied.
         """
         iterations, outcome = adjust_posture_kernel(
-            joints, frames, config, self._radii, self.control_points,
-            self.scene.safe_distance, self.max_iterations, self.max_gain, *self._limits,
-            *self.scene.arrays,
-            self._controls, self._corrections, self._targets, self._trial_config,
-            self._trial_joints, self._trial_frames, self._codes,
-        )  # fmt: skip
+            joints,
+            frames,
+            config,
+            self._radii,
+            self._limits,
+            self.scene.arrays,
+            self._options,
+            self._scratch,
+        )
         self.iterations_.append(int(iterations))
         self.outcomes_.append(int(outcome))
         return int(iterations)

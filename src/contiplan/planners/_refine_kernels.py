@@ -29,17 +29,30 @@ the previous shape, each step tries one explore start, the previous shape with i
 moved along one of a cycle of directions; it gets its own iterations and replaces the main
 iterate if it ends lower.
 
+One step is :func:`refine_step_kernel`, with or without a time budget (without one, an infinite
+budget: the clock is read but never decides). Records: :class:`Iterate` (one iterate's work
+arrays), :class:`Search` (the mutable scalars of one search: damping, temperature, best value),
+:class:`Workspace` (everything a step allocates, allocated once by :func:`new_workspace`),
+:class:`RefineOptions`, :class:`~contiplan.kinematics.limits.Limits` and
+:class:`~contiplan.planners.objective.StepReference` (``Gamma_k``); :class:`RefineWork` holds
+them all for the call from Python (one argument: numba unboxes a struct reference faster than
+the two dozen arrays it holds, docs/pahf_refine.md).
+
 Speed: only the candidates and the tip need a Jacobian, so Jacobian rows are computed per
 sample on demand from the segment frames; sample positions use a sin/cos recurrence along each
 segment; distances come from a local nearest-edge search
 (:mod:`contiplan.planners._refine_track`) and the maximum is made exact at the start and the
-end of a step.
+end of a step; no step allocates.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.experimental import structref
 
 from contiplan.kinematics.arcfit import fit_arc_kernel
 from contiplan.kinematics.curvature import (
@@ -48,14 +61,9 @@ from contiplan.kinematics.curvature import (
     chain_segment_kernel,
 )
 from contiplan.kinematics.pcc import forward_kinematics_kernel
+from contiplan.planners._clock import monotonic_s
 from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
-from contiplan.planners.objective import BEND_LEVER_MM
-
-# Indices of the per-step scalars in the ``state`` array shared by the kernels (``S_EVALS``:
-# trial evaluations, a diagnostic).
-S_LAMBDA, S_TAU, S_IMPROVED, S_BEST, S_WARM, S_ITER, S_DONE, S_EVALS = range(8)
-S_TIP, S_RESTORED, S_EXPLORED, S_FULL, S_ELAPSED = 8, 9, 10, 11, 12
-STATE_SIZE = 13
+from contiplan.planners.objective import BEND_LEVER_MM, StepReference
 
 # What :func:`minimax_iteration_kernel` did: stopped (no further iteration can help), rejected
 # its step (the iterate is unchanged) or accepted it (the scratch iterate holds the new one).
@@ -85,16 +93,476 @@ _TRIAL_RESTORE_STEPS = 4
 _EXPLORE_SCREEN = 2.0
 
 
+# --- records ----------------------------------------------------------------------------------
+
+
+@structref.register
+class IterateType(types.StructRef):
+    """numba type of :class:`Iterate`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class Iterate(structref.StructRefProxy):
+    """One iterate's work arrays, n segments, m samples a segment (``S = n (m-1)`` samples).
+
+    Attributes:
+        x: Reduced coordinates of the first n-1 segments (3(n-1),).
+        config: Configuration ``[L.., phi.., theta..]`` (3n,).
+        q: Curvature coordinates ``[L.., kx.., ky..]`` (3n,).
+        local_r, local_p, local_dr, local_dp: Segment transforms and their partials
+            (:func:`~contiplan.kinematics.curvature.chain_kernel`): (n, 3, 3), (n, 3),
+            (n, 3, 3, 3), (n, 3, 3).
+        world_r, world_o: Frames at the segment bases, then the tip: (n+1, 3, 3), (n+1, 3).
+        samples: Backbone samples (S, 3), mm (:func:`positions_kernel`).
+        dist2: Their squared distances to ``Gamma_k`` (S,), mm^2.
+        residuals: Sample minus its nearest point (S, 3), mm.
+        hints: Nearest edge of each sample (S,) int64.
+    """
+
+    def __new__(
+        cls,
+        x,
+        config,
+        q,
+        local_r,
+        local_p,
+        local_dr,
+        local_dp,
+        world_r,
+        world_o,
+        samples,
+        dist2,
+        residuals,
+        hints,
+    ):
+        return structref.StructRefProxy.__new__(
+            cls,
+            x,
+            config,
+            q,
+            local_r,
+            local_p,
+            local_dr,
+            local_dp,
+            world_r,
+            world_o,
+            samples,
+            dist2,
+            residuals,
+            hints,
+        )
+
+
+structref.define_proxy(
+    Iterate,
+    IterateType,
+    [
+        "x",
+        "config",
+        "q",
+        "local_r",
+        "local_p",
+        "local_dr",
+        "local_dp",
+        "world_r",
+        "world_o",
+        "samples",
+        "dist2",
+        "residuals",
+        "hints",
+    ],
+)
+
+
+@structref.register
+class MinimaxScratchType(types.StructRef):
+    """numba type of :class:`MinimaxScratch`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class MinimaxScratch(structref.StructRefProxy):
+    """Scratch of :func:`minimax_iteration_kernel` for up to ``S`` samples and ``p = 3(n-1)``
+    variables: (3, 3n) ``rows``; (3, 3) ``a_mat``, ``a_inv``; (3, p) ``b_mat``, ``tip_map``,
+    ``reduced``, ``projected``; (S,) ``d``, ``weights``, ``values``, ``dual``, ``peak`` (bool);
+    (S, p) ``grads``, ``gfree``, ``mapped``; (p,) ``gbar``, ``normal``, ``bent``, ``step``,
+    ``free`` (int64); (p, p) ``hess``, ``system``, ``inverse``, ``low``; and the dual QP's
+    (S, S) ``quad``, (S,) ``support`` (bool), ``index`` (int64), (S+1, S+1) ``kkt``, (S+1,)
+    ``rhs``, ``solution``."""
+
+    def __new__(
+        cls,
+        rows,
+        a_mat,
+        a_inv,
+        b_mat,
+        tip_map,
+        reduced,
+        projected,
+        d,
+        weights,
+        values,
+        dual,
+        peak,
+        grads,
+        gfree,
+        mapped,
+        gbar,
+        normal,
+        bent,
+        step,
+        free,
+        hess,
+        system,
+        inverse,
+        low,
+        quad,
+        support,
+        index,
+        kkt,
+        rhs,
+        solution,
+    ):
+        return structref.StructRefProxy.__new__(
+            cls,
+            rows,
+            a_mat,
+            a_inv,
+            b_mat,
+            tip_map,
+            reduced,
+            projected,
+            d,
+            weights,
+            values,
+            dual,
+            peak,
+            grads,
+            gfree,
+            mapped,
+            gbar,
+            normal,
+            bent,
+            step,
+            free,
+            hess,
+            system,
+            inverse,
+            low,
+            quad,
+            support,
+            index,
+            kkt,
+            rhs,
+            solution,
+        )
+
+
+structref.define_proxy(
+    MinimaxScratch,
+    MinimaxScratchType,
+    [
+        "rows",
+        "a_mat",
+        "a_inv",
+        "b_mat",
+        "tip_map",
+        "reduced",
+        "projected",
+        "d",
+        "weights",
+        "values",
+        "dual",
+        "peak",
+        "grads",
+        "gfree",
+        "mapped",
+        "gbar",
+        "normal",
+        "bent",
+        "step",
+        "free",
+        "hess",
+        "system",
+        "inverse",
+        "low",
+        "quad",
+        "support",
+        "index",
+        "kkt",
+        "rhs",
+        "solution",
+    ],
+)
+
+
+class RefineOptions(NamedTuple):
+    """The options of one refine step (see :class:`~contiplan.planners.pahf_refine.PAHFRefine`).
+
+    Attributes:
+        samples: Samples a segment of the exact ``d_k`` and the fine iterations (m).
+        inner_samples: Samples a segment of the main and explore iterations.
+        fine_iterations: Iterations on ``samples`` after the others.
+        explore_iterations: Iterations of the explore start.
+        explore_starts: Explore moves tried a step.
+        explore_fraction: Size of an explore move, a fraction of a length range.
+        tau_frac: Softmax temperature of the curvature, a fraction of the maximum.
+        tau_min: Lowest temperature, mm.
+        second_start: Whether the previous shape (last arc refitted) is a start.
+        growth: Growth starts' advance, times the tip's last step (0: none).
+    """
+
+    samples: int
+    inner_samples: int
+    fine_iterations: int
+    explore_iterations: int
+    explore_starts: int
+    explore_fraction: float
+    tau_frac: float
+    tau_min: float
+    second_start: bool
+    growth: float
+
+
+class StepReport(NamedTuple):
+    """What :func:`refine_step_kernel` did.
+
+    Attributes:
+        deviation_mm: Exact ``d_k`` of the result, never above ``warm_deviation_mm``.
+        tip_error_mm: ``|P_n - Q_k|`` of the result.
+        warm_deviation_mm: Exact ``d_k`` of the warm start (after its restoration onto ``Q_k``).
+        iterations: Iterations run (main, explore and fine).
+        restored: Whether a limit kept the warm start off ``Q_k`` and it was moved onto it.
+        explored: Whether the explore start won.
+        elapsed_s: Time the kernel took, s.
+    """
+
+    deviation_mm: float
+    tip_error_mm: float
+    warm_deviation_mm: float
+    iterations: int
+    restored: bool
+    explored: bool
+    elapsed_s: float
+
+
+@structref.register
+class SearchType(types.StructRef):
+    """numba type of :class:`Search`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class Search(structref.StructRefProxy):
+    """The mutable state of one search (the main iterations, then the fine ones; the explore
+    start's): ``lam`` (damping), ``tau`` (temperature, mm), ``best`` (lowest maximum so far,
+    mm) at ``best_x`` (3(n-1),), ``improved`` (whether an iterate beat the start), ``done``
+    (no further iteration can help), ``iterations`` and ``evals`` (trial evaluations, a
+    diagnostic)."""
+
+    def __new__(cls, lam, tau, best, best_x, improved, done, iterations, evals):
+        return structref.StructRefProxy.__new__(
+            cls, lam, tau, best, best_x, improved, done, iterations, evals
+        )
+
+
+structref.define_proxy(
+    Search, SearchType, ["lam", "tau", "best", "best_x", "improved", "done", "iterations", "evals"]
+)
+
+
+@structref.register
+class WorkspaceType(types.StructRef):
+    """numba type of :class:`Workspace`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class Workspace(structref.StructRefProxy):
+    """Everything a refine step works in, allocated once (:func:`new_workspace`).
+
+    Attributes:
+        full, fine: Iterates on the metric's samples (the warm start's and the fine ones').
+        it, trial, other, probe: Iterates on the inner samples (main, scratch, explore start).
+        warm_config: The warm start (3n,), after its restoration onto ``Q_k``.
+        warm_hints: Its samples' nearest edges (n (m-1),) int64.
+        main, explore: The searches from the main start and from the explore start.
+        scratch: :class:`MinimaxScratch`.
+    """
+
+    def __new__(
+        cls, full, fine, it, trial, other, probe, warm_config, warm_hints, main, explore, scratch
+    ):
+        return structref.StructRefProxy.__new__(
+            cls,
+            full,
+            fine,
+            it,
+            trial,
+            other,
+            probe,
+            warm_config,
+            warm_hints,
+            main,
+            explore,
+            scratch,
+        )
+
+
+structref.define_proxy(
+    Workspace,
+    WorkspaceType,
+    [
+        "full",
+        "fine",
+        "it",
+        "trial",
+        "other",
+        "probe",
+        "warm_config",
+        "warm_hints",
+        "main",
+        "explore",
+        "scratch",
+    ],
+)
+
+
+@structref.register
+class RefineWorkType(types.StructRef):
+    """numba type of :class:`RefineWork`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class RefineWork(structref.StructRefProxy):
+    """What a planner's refine step keeps between steps (built by :func:`new_refine_work`):
+    ``limits``, ``options``, ``vertices``, ``centers``, ``radii`` (the storage of ``Gamma_k``,
+    :class:`~contiplan.planners._refine_track.GrowingTrack`), ``hints`` and ``inner_hints``
+    (the nearest edges of the metric's and the inner samples), ``joints`` (n+1, 3) and
+    ``frames`` (n+1, 3, 3) (the planner's, given the result's forward kinematics) and
+    ``workspace``."""
+
+    def __new__(cls, limits, options, vertices, centers, radii, hints, inner_hints, joints,
+                frames, workspace):  # fmt: skip
+        return structref.StructRefProxy.__new__(
+            cls, limits, options, vertices, centers, radii, hints, inner_hints, joints, frames,
+            workspace,
+        )  # fmt: skip
+
+
+structref.define_proxy(
+    RefineWork,
+    RefineWorkType,
+    ["limits", "options", "vertices", "centers", "radii", "hints", "inner_hints", "joints",
+     "frames", "workspace"],
+)  # fmt: skip
+
+
 @njit(cache=True)
-def inverse_spd_kernel(matrix, out):
-    """Inverse of a small symmetric positive definite ``matrix`` (k, k) into ``out`` (k, k).
+def new_iterate(n, m):
+    """Zeroed :class:`Iterate` for n segments, m samples a segment."""
+    total = n * (m - 1)
+    return Iterate(
+        np.zeros(3 * (n - 1)), np.zeros(3 * n), np.zeros(3 * n), np.zeros((n, 3, 3)),
+        np.zeros((n, 3)), np.zeros((n, 3, 3, 3)), np.zeros((n, 3, 3)), np.zeros((n + 1, 3, 3)),
+        np.zeros((n + 1, 3)), np.zeros((total, 3)), np.zeros(total), np.zeros((total, 3)),
+        np.zeros(total, dtype=np.int64),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def new_minimax_scratch(n, total):
+    """:class:`MinimaxScratch` for n segments and up to ``total`` samples."""
+    p = 3 * (n - 1)
+    return MinimaxScratch(
+        np.empty((3, 3 * n)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, p)),
+        np.empty((3, p)), np.empty((3, p)), np.empty((3, p)), np.empty(total), np.empty(total),
+        np.empty(total), np.empty(total), np.zeros(total, dtype=np.bool_),
+        np.empty((total, p)), np.empty((total, p)), np.empty((total, p)), np.empty(p),
+        np.empty(p), np.empty(p), np.empty(p), np.empty(p, dtype=np.int64), np.empty((p, p)),
+        np.empty((p, p)), np.empty((p, p)), np.empty((p, p)), np.empty((total, total)),
+        np.zeros(total, dtype=np.bool_), np.empty(total, dtype=np.int64),
+        np.empty((total + 1, total + 1)), np.empty(total + 1), np.empty(total + 1),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def new_search(n):
+    """A :class:`Search` for n segments (reset by :func:`start_search` before use)."""
+    return Search(_LAMBDA_START, 0.0, np.inf, np.zeros(3 * (n - 1)), False, False, 0, 0)
+
+
+@njit(cache=True)
+def start_search(search, best, tau):
+    """Reset ``search`` to a start whose maximum is ``best`` (mm), at temperature ``tau``."""
+    search.lam = _LAMBDA_START
+    search.tau = tau
+    search.best = best
+    search.improved = False
+    search.done = False
+    search.iterations = 0
+    search.evals = 0
+
+
+@njit(cache=True)
+def new_workspace(n, m, m_inner):
+    """:class:`Workspace` for n segments, ``m`` and ``m_inner`` samples a segment."""
+    return Workspace(
+        new_iterate(n, m), new_iterate(n, m), new_iterate(n, m_inner), new_iterate(n, m_inner),
+        new_iterate(n, m_inner), new_iterate(n, m_inner), np.zeros(3 * n),
+        np.zeros(n * (m - 1), dtype=np.int64), new_search(n), new_search(n),
+        new_minimax_scratch(n, n * (max(m, m_inner) - 1)),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def new_refine_work(limits, options, vertices, centers, radii, hints, inner_hints, joints,
+                    frames):  # fmt: skip
+    """:class:`RefineWork` around a planner's arrays (which it shares, not copies)."""
+    n = joints.shape[0] - 1
+    workspace = new_workspace(n, options.samples, options.inner_samples)
+    return RefineWork(limits, options, vertices, centers, radii, hints, inner_hints, joints,
+                      frames, workspace)  # fmt: skip
+
+
+@njit(cache=True)
+def copy_iterate_kernel(source, target):
+    """Copy one :class:`Iterate` into another of the same sizes."""
+    target.x[:] = source.x
+    target.config[:] = source.config
+    target.q[:] = source.q
+    target.local_r[:] = source.local_r
+    target.local_p[:] = source.local_p
+    target.local_dr[:] = source.local_dr
+    target.local_dp[:] = source.local_dp
+    target.world_r[:] = source.world_r
+    target.world_o[:] = source.world_o
+    target.samples[:] = source.samples
+    target.dist2[:] = source.dist2
+    target.residuals[:] = source.residuals
+    target.hints[:] = source.hints
+
+
+# --- small dense algebra ----------------------------------------------------------------------
+
+
+@njit(cache=True)
+def inverse_spd_kernel(matrix, size, out, low):
+    """Inverse of a small symmetric positive definite ``matrix[:size, :size]`` into
+    ``out[:size, :size]``; ``low`` (at least (size, size)) is scratch.
 
     One Cholesky factorisation, then a forward and a back substitution per column (LAPACK's
     call overhead dominates at this size). Returns False when the matrix is not positive
     definite.
     """
-    k = matrix.shape[0]
-    low = np.empty((k, k))
+    k = size
     for i in range(k):
         for j in range(i + 1):
             value = matrix[i, j]
@@ -106,20 +574,17 @@ def inverse_spd_kernel(matrix, out):
                 low[i, i] = np.sqrt(value)
             else:
                 low[i, j] = value / low[j, j]
-    column = np.empty(k)
     for c in range(k):
         for i in range(k):
             value = 1.0 if i == c else 0.0
             for p in range(i):
-                value -= low[i, p] * column[p]
-            column[i] = value / low[i, i]
+                value -= low[i, p] * out[p, c]
+            out[i, c] = value / low[i, i]
         for i in range(k - 1, -1, -1):
-            value = column[i]
+            value = out[i, c]
             for p in range(i + 1, k):
-                value -= low[p, i] * column[p]
-            column[i] = value / low[i, i]
-        for i in range(k):
-            out[i, c] = column[i]
+                value -= low[p, i] * out[p, c]
+            out[i, c] = value / low[i, i]
     return True
 
 
@@ -143,6 +608,35 @@ def inverse3_kernel(a, out):
     out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) * inv
     out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * inv
     return det
+
+
+@njit(cache=True)
+def solve_dense_kernel(matrix, rhs, size, out):
+    """Solve ``matrix[:size, :size] @ out[:size] = rhs[:size]`` by Gaussian elimination with
+    partial pivoting (``matrix`` and ``rhs`` are overwritten). Returns False when singular."""
+    for c in range(size):
+        pivot = c
+        for r in range(c + 1, size):
+            if abs(matrix[r, c]) > abs(matrix[pivot, c]):
+                pivot = r
+        if not abs(matrix[pivot, c]) > 1e-300:
+            return False
+        if pivot != c:
+            for j in range(c, size):
+                matrix[c, j], matrix[pivot, j] = matrix[pivot, j], matrix[c, j]
+            rhs[c], rhs[pivot] = rhs[pivot], rhs[c]
+        for r in range(c + 1, size):
+            factor = matrix[r, c] / matrix[c, c]
+            if factor != 0.0:
+                for j in range(c + 1, size):
+                    matrix[r, j] -= factor * matrix[c, j]
+                rhs[r] -= factor * rhs[c]
+    for r in range(size - 1, -1, -1):
+        value = rhs[r]
+        for j in range(r + 1, size):
+            value -= matrix[r, j] * out[j]
+        out[r] = value / matrix[r, r]
+    return True
 
 
 @njit(cache=True)
@@ -176,11 +670,11 @@ def positions_kernel(q, m, world_r, world_o, samples):
 
 
 @njit(cache=True)
-def sample_jacobian_kernel(q, m, s, local_r, local_p, local_dr, local_dp, world_r, out):
-    """Jacobian (3, 3n) of sample ``s`` (numbered as in :func:`positions_kernel`) w.r.t. ``q``.
-
-    Uses the frames and partials of :func:`chain_kernel`; later segments' columns are zero.
-    """
+def sample_jacobian_kernel(it, m, s, out):
+    """Jacobian (3, 3n) of sample ``s`` (numbered as in :func:`positions_kernel`) of iterate
+    ``it`` w.r.t. its ``q``, from its frames and partials; later segments' columns are zero."""
+    q, local_r, local_p, local_dr, local_dp = it.q, it.local_r, it.local_p, it.local_dr, it.local_dp
+    world_r = it.world_r
     n = q.shape[0] // 3
     per = m - 1
     i = s // per
@@ -226,12 +720,19 @@ def sample_jacobian_kernel(q, m, s, local_r, local_p, local_dr, local_dp, world_
 
 
 @njit(cache=True)
-def reduced_to_config_kernel(x, config, length_min, length_max, theta_max):
-    """Clamp ``x`` (3(n-1),) to the limits in place and write it into ``config`` (3n,).
+def chain_iterate_kernel(it):
+    """Frames and partials of iterate ``it`` from its ``q`` (:func:`chain_kernel`)."""
+    chain_kernel(it.q, it.local_r, it.local_p, it.local_dr, it.local_dp, it.world_r, it.world_o)
+
+
+@njit(cache=True)
+def reduced_to_config_kernel(x, config, limits):
+    """Clamp ``x`` (3(n-1),) to the ``limits`` in place and write it into ``config`` (3n,).
 
     Lengths are clipped to their range and a bending vector longer than ``theta_max`` is scaled
     back onto it. phi is kept where a segment is straight (it is undefined there).
     """
+    length_min, length_max, theta_max = limits
     n = config.shape[0] // 3
     k = n - 1
     for i in range(k):
@@ -286,59 +787,24 @@ def smooth_max_kernel(d, tau, weights):
     return top + tau * np.log(total)
 
 
-def make_state(n, m):
-    """Work arrays of one iterate for an n-segment robot, m samples a segment (a tuple).
-
-    ``(x, config, q, local_r, local_p, local_dr, local_dp, world_r, world_o, samples, dist2,
-    residuals, hints)``; ``hints`` (S,) int64, everything else float.
-    """
-    total = n * (m - 1)
-    return (
-        np.zeros(3 * (n - 1)), np.zeros(3 * n), np.zeros(3 * n), np.zeros((n, 3, 3)),
-        np.zeros((n, 3)), np.zeros((n, 3, 3, 3)), np.zeros((n, 3, 3)), np.zeros((n + 1, 3, 3)),
-        np.zeros((n + 1, 3)), np.zeros((total, 3)), np.zeros(total), np.zeros((total, 3)),
-        np.zeros(total, dtype=np.int64),
-    )  # fmt: skip
-
-
-make_state_kernel = njit(cache=True)(make_state)
-
-
 @njit(cache=True)
-def copy_state_kernel(source, target):
-    """Copy one iterate's work arrays (see :func:`make_state`) into another's."""
-    target[0][:] = source[0]
-    target[1][:] = source[1]
-    target[2][:] = source[2]
-    target[3][:] = source[3]
-    target[4][:] = source[4]
-    target[5][:] = source[5]
-    target[6][:] = source[6]
-    target[7][:] = source[7]
-    target[8][:] = source[8]
-    target[9][:] = source[9]
-    target[10][:] = source[10]
-    target[11][:] = source[11]
-    target[12][:] = source[12]
-
-
-@njit(cache=True)
-def restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m, local_r,
-                       local_p, local_dr, local_dp, world_r, world_o, steps):  # fmt: skip
-    """Put the tip on ``target`` from ``q`` (3n,) when a limit kept PAHF's update off it.
+def restore_tip_kernel(it, target, limits, m, steps):
+    """Put the tip of iterate ``it`` on ``target`` from its ``q`` when a limit kept it off.
 
     Minimum-norm Newton steps on the tip position over all of ``q`` with the lengths that sit
-    on a bound held there, clamped to the limits after each step. On success ``q``, ``config``
-    (3n,) and the frames (of :func:`chain_kernel`) hold the result. Returns whether the tip is
-    within 1e-9 mm of ``target``.
+    on a bound held there, clamped to the limits after each step. On success ``it.q``,
+    ``it.config`` and its frames hold the result. Returns whether the tip is within 1e-9 mm of
+    ``target``. (Rare: it allocates.)
     """
+    q, config, world_o = it.q, it.config, it.world_o
+    length_min, length_max, theta_max = limits
     n = q.shape[0] // 3
     total = n * (m - 1)
     rows = np.empty((3, 3 * n))
     gram = np.empty((3, 3))
     inverse = np.empty((3, 3))
     free = np.empty(3 * n, dtype=np.bool_)
-    chain_kernel(q, local_r, local_p, local_dr, local_dp, world_r, world_o)
+    chain_iterate_kernel(it)
     for _ in range(steps):
         rx = world_o[n, 0] - target[0]
         ry = world_o[n, 1] - target[1]
@@ -351,8 +817,7 @@ def restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m, 
                     config[n + i] = np.arctan2(q[2 * n + i], q[n + i])
                 config[2 * n + i] = theta
             return True
-        sample_jacobian_kernel(q, m, total - 1, local_r, local_p, local_dr, local_dp, world_r,
-                               rows)  # fmt: skip
+        sample_jacobian_kernel(it, m, total - 1, rows)
         for c in range(3 * n):
             free[c] = True
         for i in range(n):
@@ -377,18 +842,21 @@ def restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m, 
             if theta > theta_max[i]:
                 q[n + i] *= theta_max[i] / theta
                 q[2 * n + i] *= theta_max[i] / theta
-        chain_kernel(q, local_r, local_p, local_dr, local_dp, world_r, world_o)
+        chain_iterate_kernel(it)
     return False
 
 
 @njit(cache=True)
-def evaluate_kernel(it, target, length_min, length_max, theta_max, m, vertices, count):
-    """Set the iterate ``it`` to its ``x`` (clamped): tip arc, frames, samples, local distances.
+def evaluate_kernel(it, target, limits, m, track):
+    """Set the iterate ``it`` to its ``x`` (clamped): tip arc, frames, samples, local distances
+    to ``track`` (``Gamma_k``, a :class:`~contiplan.planners.objective.StepReference`).
 
     Returns False (the rest of the iterate is then stale) when the tip arc breaks a limit.
     """
-    x, config, q, lr, lp, ldr, ldp, wr, wo, samples, dist2, residuals, hints = it
-    reduced_to_config_kernel(x, config, length_min, length_max, theta_max)
+    x, config, q, wr, wo = it.x, it.config, it.q, it.world_r, it.world_o
+    lr, lp, ldr, ldp = it.local_r, it.local_p, it.local_dr, it.local_dp
+    length_min, length_max, theta_max = limits
+    reduced_to_config_kernel(x, config, limits)
     n = config.shape[0] // 3
     k = n - 1
     wr[0, :, :] = 0.0
@@ -412,110 +880,86 @@ def evaluate_kernel(it, target, length_min, length_max, theta_max, m, vertices, 
         if miss > _TIP_OK_MM:
             # The last arc was clamped to a limit (it sits there, the step kept it there to
             # first order): hold it and move the tip back onto Q_k with the other coordinates.
-            if miss > _RESTORE_MISS_MM or not restore_tip_kernel(
-                q, config, target, length_min, length_max, theta_max, m, lr, lp, ldr, ldp, wr,
-                wo, _TRIAL_RESTORE_STEPS,
-            ):  # fmt: skip
+            if miss > _RESTORE_MISS_MM or not restore_tip_kernel(it, target, limits, m,
+                                                                 _TRIAL_RESTORE_STEPS):  # fmt: skip
                 return False
             config_to_reduced_kernel(config, x)
             config_to_curvature_kernel(config, q)
-            chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
-    positions_kernel(q, m, wr, wo, samples)
-    local_nearest_kernel(samples, vertices, count, hints, dist2, residuals)
+            chain_iterate_kernel(it)
+    positions_kernel(q, m, wr, wo, it.samples)
+    local_nearest_kernel(it.samples, track.vertices, track.count, it.hints, it.dist2,
+                         it.residuals)  # fmt: skip
     return True
 
 
 @njit(cache=True)
-def refine_begin_kernel(it, target, length_min, length_max, theta_max, m, vertices, count,
-                        centers, radii, tau_frac, tau_min, state):  # fmt: skip
-    """Start a refine at the warm start held in ``it[1]`` (config): exact ``d_k``, state.
+def inner_max(it):
+    """Largest local-search distance of iterate ``it`` (mm)."""
+    return np.sqrt(it.dist2.max())
+
+
+@njit(cache=True)
+def exact_max(it, track):
+    """Exact largest distance of iterate ``it``'s samples to ``track`` (mm), from its local
+    search values (corrected in place, :func:`exact_max_kernel`)."""
+    return np.sqrt(exact_max_kernel(it.samples, track.vertices, track.count, track.centers,
+                                    track.radii, it.hints, it.dist2, it.residuals))  # fmt: skip
+
+
+@njit(cache=True)
+def refine_begin_kernel(it, target, limits, m, track, options, search):
+    """Start a refine at the warm start held in ``it.config``: its exact ``d_k``, ``search``.
 
     When a limit kept the warm start's tip off ``Q_k``, it is first replaced by the result of
-    :func:`restore_tip_kernel` (``state[S_RESTORED]`` = 1). Returns the (new) warm start's exact
-    ``d_k`` (mm). ``state[S_DONE]`` is set when there is nothing to refine (one segment, or the
-    tip could not be put on ``Q_k``).
+    :func:`restore_tip_kernel`. Returns ``(warm, restored)``: the (new) warm start's exact
+    ``d_k`` (mm) and whether it was restored. ``search.done`` is set when there is nothing to
+    refine (one segment, or the tip could not be put on ``Q_k``).
     """
-    x, config, q, lr, lp, ldr, ldp, wr, wo, samples, dist2, residuals, hints = it
+    config, q, wo = it.config, it.q, it.world_o
     n = config.shape[0] // 3
     config_to_curvature_kernel(config, q)
-    chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
+    chain_iterate_kernel(it)
     tip_off = 0.0
     for r in range(3):
         tip_off += (wo[n, r] - target[r]) ** 2
     restored = False
     if np.sqrt(tip_off) > 1e-6:
         # A limit kept PAHF off Q_k: start from the nearest configuration that reaches it.
-        restored = restore_tip_kernel(q, config, target, length_min, length_max, theta_max, m,
-                                      lr, lp, ldr, ldp, wr, wo, _RESTORE_STEPS)  # fmt: skip
+        restored = restore_tip_kernel(it, target, limits, m, _RESTORE_STEPS)
         if not restored:
             config_to_curvature_kernel(config, q)
-            chain_kernel(q, lr, lp, ldr, ldp, wr, wo)
-    positions_kernel(q, m, wr, wo, samples)
-    local_nearest_kernel(samples, vertices, count, hints, dist2, residuals)
-    warm = np.sqrt(exact_max_kernel(samples, vertices, count, centers, radii, hints, dist2,
-                                    residuals))  # fmt: skip
-    state[:] = 0.0
-    state[S_WARM] = warm
-    state[S_BEST] = warm
-    state[S_LAMBDA] = _LAMBDA_START
-    tau = max(tau_frac * warm, tau_min)
-    state[S_TAU] = tau
-    state[S_RESTORED] = 1.0 if restored else 0.0
+            chain_iterate_kernel(it)
+    positions_kernel(q, m, it.world_r, wo, it.samples)
+    local_nearest_kernel(it.samples, track.vertices, track.count, it.hints, it.dist2,
+                         it.residuals)  # fmt: skip
+    warm = exact_max(it, track)
+    start_search(search, warm, max(options.tau_frac * warm, options.tau_min))
     if n < 2 or (np.sqrt(tip_off) > 1e-6 and not restored):
-        state[S_DONE] = 1.0
-        return warm
-    config_to_reduced_kernel(config, x)
-    return warm
+        search.done = True
+        return warm, restored
+    config_to_reduced_kernel(config, it.x)
+    return warm, restored
 
 
 @njit(cache=True)
-def solve_dense_kernel(matrix, rhs, size, out):
-    """Solve ``matrix[:size, :size] @ out[:size] = rhs[:size]`` by Gaussian elimination with
-    partial pivoting (``matrix`` and ``rhs`` are overwritten). Returns False when singular."""
-    for c in range(size):
-        pivot = c
-        for r in range(c + 1, size):
-            if abs(matrix[r, c]) > abs(matrix[pivot, c]):
-                pivot = r
-        if not abs(matrix[pivot, c]) > 1e-300:
-            return False
-        if pivot != c:
-            for j in range(c, size):
-                matrix[c, j], matrix[pivot, j] = matrix[pivot, j], matrix[c, j]
-            rhs[c], rhs[pivot] = rhs[pivot], rhs[c]
-        for r in range(c + 1, size):
-            factor = matrix[r, c] / matrix[c, c]
-            if factor != 0.0:
-                for j in range(c + 1, size):
-                    matrix[r, j] -= factor * matrix[c, j]
-                rhs[r] -= factor * rhs[c]
-    for r in range(size - 1, -1, -1):
-        value = rhs[r]
-        for j in range(r + 1, size):
-            value -= matrix[r, j] * out[j]
-        out[r] = value / matrix[r, r]
-    return True
-
-
-@njit(cache=True)
-def simplex_qp_kernel(quad, lin, count, weights):
+def simplex_qp_kernel(quad, lin, count, weights, scratch):
     """Minimise ``0.5 w^T quad w - lin^T w`` over the simplex (w >= 0, sum w = 1), exactly.
 
     ``quad`` (K, K) symmetric positive semi-definite, ``lin`` (K,); only the first ``count``
     entries are used. Primal active-set method started at the vertex of the largest ``lin``
-    (a tiny ridge makes the solution unique); ``weights`` (K,) gets the minimiser.
+    (a tiny ridge makes the solution unique); ``weights`` (K,) gets the minimiser. ``scratch``:
+    a :class:`MinimaxScratch` for at least ``count`` samples (its ``support``, ``index``,
+    ``kkt``, ``rhs``, ``solution``).
     """
+    support, index, kkt = scratch.support, scratch.index, scratch.kkt
+    rhs, solution = scratch.rhs, scratch.solution
     trace = 0.0
     for j in range(count):
         trace += quad[j, j]
     ridge = 1e-12 * trace / max(count, 1) + 1e-300
-    support = np.zeros(count, dtype=np.bool_)
-    index = np.empty(count, dtype=np.int64)
-    kkt = np.empty((count + 1, count + 1))
-    rhs = np.empty(count + 1)
-    solution = np.empty(count + 1)
     first = 0
     for j in range(count):
+        support[j] = False
         weights[j] = 0.0
         if lin[j] > lin[first]:
             first = j
@@ -582,32 +1026,32 @@ def simplex_qp_kernel(quad, lin, count, weights):
 
 
 @njit(cache=True)
-def minimax_step_kernel(gradients, values, count, inverse_map, step, weights):
+def minimax_step_kernel(gradients, values, count, size, inverse_map, step, weights, scratch):
     """The minimax step ``argmin_s max_j (values_j + gradients_j . s) + 0.5 s^T B s``.
 
-    ``gradients`` (K, p) and ``values`` (K,) (first ``count`` rows used), ``inverse_map``
-    (p, p) = B^-1 (or B^-1 restricted to a subspace). Solved through its dual, a QP on the
-    simplex (:func:`simplex_qp_kernel`): ``s = -B^-1 G^T w``. ``step`` (p,) gets ``s``,
-    ``weights`` (K,) the dual weights (the samples' share of the active set).
+    ``gradients`` (K, p) and ``values`` (K,) (first ``count`` rows and ``size`` columns used),
+    ``inverse_map`` (p, p) = B^-1 (or B^-1 restricted to a subspace; first ``size`` rows and
+    columns used). Solved through its dual, a QP on the simplex (:func:`simplex_qp_kernel`):
+    ``s = -B^-1 G^T w``. ``step`` (p,) gets ``s``, ``weights`` (K,) the dual weights (the
+    samples' share of the active set); ``scratch`` a :class:`MinimaxScratch` for at least
+    ``count`` samples and ``size`` variables.
     """
-    p = step.shape[0]
-    mapped = np.empty((count, p))
+    mapped, quad = scratch.mapped, scratch.quad
     for j in range(count):
-        for a in range(p):
+        for a in range(size):
             value = 0.0
-            for b in range(p):
+            for b in range(size):
                 value += inverse_map[a, b] * gradients[j, b]
             mapped[j, a] = value
-    quad = np.empty((count, count))
     for i in range(count):
         for j in range(i, count):
             value = 0.0
-            for a in range(p):
+            for a in range(size):
                 value += gradients[i, a] * mapped[j, a]
             quad[i, j] = value
             quad[j, i] = value
-    simplex_qp_kernel(quad, values, count, weights)
-    for a in range(p):
+    simplex_qp_kernel(quad, values, count, weights, scratch)
+    for a in range(size):
         value = 0.0
         for j in range(count):
             value -= weights[j] * mapped[j, a]
@@ -615,54 +1059,54 @@ def minimax_step_kernel(gradients, values, count, inverse_map, step, weights):
 
 
 @njit(cache=True)
-def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m,
-                             vertices, count, tau_min, tau_frac, state):  # fmt: skip
+def minimax_iteration_kernel(it, trial, search, target, limits, m, track, options, scratch):
     """One damped SQP iteration on the maximum of the sample distances from iterate ``it``.
 
-    ``trial`` is scratch of the same shape. Returns :data:`ACCEPTED` when ``trial`` holds the
+    ``trial`` is scratch of the same shape, ``search`` the :class:`Search` it advances,
+    ``scratch`` a :class:`MinimaxScratch`. Returns :data:`ACCEPTED` when ``trial`` holds the
     new iterate (the caller swaps the two, which saves a copy), :data:`REJECTED` when ``it`` is
     unchanged, :data:`STOPPED` when no further iteration can help.
     """
-    if state[S_DONE] != 0.0:
+    if search.done:
         return STOPPED
-    x, config, q, lr, lp, ldr, ldp, wr, _, samples, dist2, residuals, hints = it
+    length_min, length_max = limits.length_min, limits.length_max
+    x, config, dist2, residuals, hints = it.x, it.config, it.dist2, it.residuals, it.hints
+    vertices = track.vertices
     n = config.shape[0] // 3
     k = n - 1
     nv = 3 * k
-    nq = 3 * n
-    total = samples.shape[0]
-    tau = state[S_TAU]
-    rows = np.empty((3, nq))
-    sample_jacobian_kernel(q, m, total - 1, lr, lp, ldr, ldp, wr, rows)
-    a_mat = np.empty((3, 3))
-    b_mat = np.empty((3, nv))
+    total = it.samples.shape[0]
+    tau = search.tau
+    rows, a_mat, b_mat, a_inv = scratch.rows, scratch.a_mat, scratch.b_mat, scratch.a_inv
+    tip_map, reduced, projected = scratch.tip_map, scratch.reduced, scratch.projected
+    grads, gfree, values, dual = scratch.grads, scratch.gfree, scratch.values, scratch.dual
+    gbar, hess, free, normal = scratch.gbar, scratch.hess, scratch.free, scratch.normal
+    system, inverse, bent, step = scratch.system, scratch.inverse, scratch.bent, scratch.step
+    sample_jacobian_kernel(it, m, total - 1, rows)
     for r in range(3):
         for a in range(3):
             a_mat[r, a] = rows[r, a * n + k]
         for j in range(nv):
             b_mat[r, j] = rows[r, (j // k) * n + (j % k)]
-    a_inv = np.empty((3, 3))
     if not abs(inverse3_kernel(a_mat, a_inv)) > 1e-12:
-        state[S_DONE] = 1.0
+        search.done = True
         return STOPPED
-    tip_map = np.empty((3, nv))
     for r in range(3):
         for j in range(nv):
             tip_map[r, j] = -(a_inv[r, 0] * b_mat[0, j] + a_inv[r, 1] * b_mat[1, j]
                               + a_inv[r, 2] * b_mat[2, j])  # fmt: skip
-    d = np.sqrt(dist2)
+    d = scratch.d[:total]
+    weights = scratch.weights[:total]
+    peak = scratch.peak
+    for s in range(total):
+        d[s] = np.sqrt(dist2[s])
+        peak[s] = False
     top = d.max()
-    weights = np.empty(total)
     smooth_max_kernel(d, tau, weights)
-    gbar = np.zeros(nv)
-    hess = np.zeros((nv, nv))
-    grads = np.empty((total, nv))
-    values = np.empty(total)
-    reduced = np.empty((3, nv))
-    projected = np.empty((3, nv))
+    gbar[:] = 0.0
+    hess[:, :] = 0.0
     # Candidates: the local maxima of the distance along the body and their neighbours, among
     # the samples within a fraction of the maximum (the others cannot overtake it in a step).
-    peak = np.zeros(total, dtype=np.bool_)
     for s in range(total - 1):
         if d[s] >= _CANDIDATE_FRACTION * top and (s == 0 or d[s] >= d[s - 1]) and d[s] >= d[s + 1]:
             peak[s] = True
@@ -673,7 +1117,7 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
     for s in range(total - 1):
         if d[s] < 1e-9 or not peak[s]:
             continue
-        sample_jacobian_kernel(q, m, s, lr, lp, ldr, ldp, wr, rows)
+        sample_jacobian_kernel(it, m, s, rows)
         for r in range(3):
             for j in range(nv):
                 value = rows[r, (j // k) * n + (j % k)]
@@ -714,7 +1158,7 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
                     + reduced[2, i] * projected[2, j]
                 )
     if cand == 0:
-        state[S_DONE] = 1.0
+        search.done = True
         return STOPPED
     for i in range(nv):
         for j in range(i + 1, nv):
@@ -723,7 +1167,6 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
     for j in range(nv):
         floor = max(floor, 1e-9 * hess[j, j])
     # Active set: a length on its bound that the descent direction pushes out stays there.
-    free = np.empty(nv, dtype=np.int64)
     nf = 0
     for j in range(nv):
         if j < k and (
@@ -734,37 +1177,29 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
         free[nf] = j
         nf += 1
     if nf == 0:
-        state[S_DONE] = 1.0
+        search.done = True
         return STOPPED
-    gfree = np.empty((cand, nf))
     for c in range(cand):
         for a in range(nf):
             gfree[c, a] = grads[c, free[a]]
     last_length = config[k]
     at_min = last_length <= length_min[k] + _LAST_BOUND_SLACK
     at_max = last_length >= length_max[k] - _LAST_BOUND_SLACK
-    normal = np.empty(nf)
     for a in range(nf):
         normal[a] = tip_map[0, free[a]]
-    lam = state[S_LAMBDA]
-    system = np.empty((nf, nf))
-    inverse = np.empty((nf, nf))
-    bent = np.empty(nf)
-    step = np.empty(nf)
-    dual = np.empty(cand)
+    lam = search.lam
     accepted = False
-    trial_x, trial_config = trial[0], trial[1]
-    trial_dist2, trial_hints = trial[10], trial[12]
+    trial_x = trial.x
     for _ in range(_ATTEMPTS):
         for a in range(nf):
             for b in range(nf):
                 system[a, b] = hess[free[a], free[b]]
             # Levenberg-Marquardt in the body's displacement.
             system[a, a] += lam * (1.0 if free[a] < k else BEND_LEVER_MM**2) + floor
-        if not inverse_spd_kernel(system, inverse):
+        if not inverse_spd_kernel(system, nf, inverse, scratch.low):
             lam = min(lam * 8.0, _LAMBDA_MAX)
             continue
-        minimax_step_kernel(gfree, values, cand, inverse, step, dual)
+        minimax_step_kernel(gfree, values, cand, nf, inverse, step, dual, scratch)
         if at_min or at_max:
             outward = 0.0
             for a in range(nf):
@@ -782,99 +1217,108 @@ def minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max, 
                     for a in range(nf):
                         for b in range(nf):
                             inverse[a, b] -= bent[a] * bent[b] / across
-                    minimax_step_kernel(gfree, values, cand, inverse, step, dual)
+                    minimax_step_kernel(gfree, values, cand, nf, inverse, step, dual, scratch)
         trial_x[:] = x
         for a in range(nf):
             trial_x[free[a]] += step[a]
-        trial_config[:] = config
-        trial_hints[:] = hints
-        state[S_EVALS] += 1.0
-        if (
-            evaluate_kernel(trial, target, length_min, length_max, theta_max, m, vertices, count)
-            and np.sqrt(trial_dist2.max()) < top
-        ):
+        trial.config[:] = config
+        trial.hints[:] = hints
+        search.evals += 1
+        if evaluate_kernel(trial, target, limits, m, track) and inner_max(trial) < top:
             accepted = True
             break
         lam = min(lam * 8.0, _LAMBDA_MAX)
-    state[S_ITER] += 1.0
+    search.iterations += 1
     if not accepted:
-        state[S_LAMBDA] = lam
-        state[S_TAU] = max(tau * 0.5, tau_min)
+        search.lam = lam
+        search.tau = max(tau * 0.5, options.tau_min)
         if lam >= _LAMBDA_MAX:
-            state[S_DONE] = 1.0
-        return STOPPED if state[S_DONE] != 0.0 else REJECTED
-    state[S_LAMBDA] = max(lam / 4.0, _LAMBDA_MIN)
-    top = np.sqrt(trial_dist2.max())
-    if top < state[S_BEST]:
-        state[S_BEST] = top
-        state[S_IMPROVED] = 1.0
-        best_x[:] = trial_x
-    state[S_TAU] = min(tau, max(tau_frac * top, tau_min))
+            search.done = True
+        return STOPPED if search.done else REJECTED
+    search.lam = max(lam / 4.0, _LAMBDA_MIN)
+    top = inner_max(trial)
+    if top < search.best:
+        search.best = top
+        search.improved = True
+        search.best_x[:] = trial_x
+    search.tau = min(tau, max(options.tau_frac * top, options.tau_min))
     return ACCEPTED
 
 
+class Clock(NamedTuple):
+    """The time budget of a step: its ``start``, the reading after the last iteration
+    (``mark``), the longest iteration so far, the ``reserve`` kept for the final check and the
+    ``budget``, all s (an infinite budget: no limit)."""
+
+    start: float
+    mark: float
+    longest: float
+    reserve: float
+    budget: float
+
+
 @njit(cache=True)
-def iterate_kernel(it, trial, best_x, target, length_min, length_max, theta_max, m, vertices,
-                   count, tau_min, tau_frac, state, iterations):  # fmt: skip
-    """Up to ``iterations`` of :func:`minimax_iteration_kernel`; returns ``(it, trial)``, the
-    current iterate and the scratch (swapped on each accepted step)."""
-    for _ in range(iterations):
-        status = minimax_iteration_kernel(it, trial, best_x, target, length_min, length_max,
-                                          theta_max, m, vertices, count, tau_min, tau_frac,
-                                          state)  # fmt: skip
+def iterate_kernel(it, trial, search, target, limits, m, track, options, scratch, limit, clock):
+    """Up to ``limit`` iterations of :func:`minimax_iteration_kernel`, each only if one as long
+    as ``clock.longest`` still fits the budget; returns ``(it, trial, clock)``: the current
+    iterate, the scratch (swapped on each accepted step) and the clock after the last one."""
+    mark, longest = clock.mark, clock.longest
+    for _ in range(limit):
+        if mark - clock.start + longest + clock.reserve > clock.budget:
+            break
+        status = minimax_iteration_kernel(it, trial, search, target, limits, m, track, options,
+                                          scratch)  # fmt: skip
+        later = monotonic_s()
+        longest = max(longest, later - mark)
+        mark = later
         if status == ACCEPTED:
             it, trial = trial, it
         elif status == STOPPED:
             break
-    return it, trial
+    return it, trial, Clock(clock.start, mark, longest, clock.reserve, clock.budget)
 
 
 @njit(cache=True)
-def refine_finish_kernel(it, warm_config, warm_hints, best_x, target, length_min, length_max,
-                         theta_max, m, vertices, count, centers, radii, state):  # fmt: skip
-    """Leave in ``it[1]`` (config) the best iterate if its exact ``d_k`` beats the warm start's,
-    else the warm start; returns the exact ``d_k`` (mm) of what it holds on exit."""
-    x, config = it[0], it[1]
-    samples, dist2, residuals, hints = it[9], it[10], it[11], it[12]
-    warm = state[S_WARM]
-    if state[S_IMPROVED] != 0.0:
-        # After the fine iterations ``it`` already holds the best iterate (they only accept
-        # descent).
-        if state[S_FULL] == 0.0:
-            config[:] = warm_config
-            x[:] = best_x
-        if state[S_FULL] != 0.0 or evaluate_kernel(it, target, length_min, length_max,
-                                                   theta_max, m, vertices, count):  # fmt: skip
-            refined = np.sqrt(exact_max_kernel(samples, vertices, count, centers, radii, hints,
-                                               dist2, residuals))  # fmt: skip
+def refine_finish_kernel(it, warm_config, warm_hints, search, warm, full, target, limits, m,
+                         track):  # fmt: skip
+    """Leave in ``it.config`` the best iterate of ``search`` if its exact ``d_k`` beats the
+    warm start's ``warm`` (mm), else the warm start; returns the exact ``d_k`` (mm) of what it
+    holds on exit. ``full``: ``it`` already holds the best iterate (after the fine iterations,
+    which only accept descent)."""
+    if search.improved:
+        if not full:
+            it.config[:] = warm_config
+            it.x[:] = search.best_x
+        if full or evaluate_kernel(it, target, limits, m, track):
+            refined = exact_max(it, track)
             if refined < warm:
                 return refined
-    config[:] = warm_config
-    hints[:] = warm_hints
+    it.config[:] = warm_config
+    it.hints[:] = warm_hints
     return warm
 
 
 @njit(cache=True)
-def previous_start_kernel(previous, index, advance, trial, it, best_x, state, target, length_min,
-                          length_max, theta_max, m_inner, vertices, count):  # fmt: skip
+def previous_start_kernel(previous, index, advance, trial, it, search, target, limits, m_inner,
+                          track):  # fmt: skip
     """Try the previous shape as the iterations' start, its last arc refitted to ``Q_k``.
 
     ``index`` >= 0 lengthens reduced coordinate ``index`` by ``advance`` mm first (a growth
-    start). The trial replaces ``it`` (and ``best_x``) when its inner maximum beats the best.
+    start). The trial replaces ``it`` (and ``search.best_x``) when its inner maximum beats the
+    best.
     """
-    trial[1][:] = previous
-    trial[12][:] = it[12]
-    config_to_reduced_kernel(previous, trial[0])
+    trial.config[:] = previous
+    trial.hints[:] = it.hints
+    config_to_reduced_kernel(previous, trial.x)
     if index >= 0:
-        trial[0][index] += advance
-    if evaluate_kernel(trial, target, length_min, length_max, theta_max, m_inner, vertices,
-                       count):  # fmt: skip
-        top = np.sqrt(trial[10].max())
-        if top < state[S_BEST]:
-            state[S_BEST] = top
-            state[S_IMPROVED] = 1.0
-            best_x[:] = trial[0]
-            copy_state_kernel(trial, it)
+        trial.x[index] += advance
+    if evaluate_kernel(trial, target, limits, m_inner, track):
+        top = inner_max(trial)
+        if top < search.best:
+            search.best = top
+            search.improved = True
+            search.best_x[:] = trial.x
+            copy_iterate_kernel(trial, it)
 
 
 @njit(cache=True)
@@ -915,223 +1359,205 @@ def explore_move_kernel(x, direction, fraction, length_min, length_max):
 
 
 @njit(cache=True)
-def explore_setup_kernel(previous, schedule, starts, fraction, it, target, length_min,
-                         length_max, theta_max, m_inner, vertices, count, tau_frac, tau_min,
-                         state):  # fmt: skip
-    """The explore start: the best of ``starts`` moves of the previous shape's lengths.
+def explore_setup_kernel(previous, schedule, it, ws, target, limits, m_inner, track, options):
+    """The explore start: the best of ``options.explore_starts`` moves of the previous shape's
+    lengths, into ``ws.other`` and ``ws.explore``.
 
-    Move ``schedule + j`` (j < ``starts``) of the cycle of ``2 D`` moves (``D`` =
+    Move ``schedule + j`` (j < ``explore_starts``) of the cycle of ``2 D`` moves (``D`` =
     :func:`explore_direction_count`) is direction ``t mod D`` (:func:`explore_move_kernel`) at
-    ``fraction`` for ``t < D`` and twice it after. The last arc is refitted to ``Q_k``, so the
-    last segment takes up the difference. The local search of the iterations rarely leaves a
-    basin of ``d_k``; where the optimum moves to another one (growth passed from one segment to
-    another), such a start finds it. The start with the lowest inner maximum is kept, if that
-    is within :data:`_EXPLORE_SCREEN` times the iterations' best so far.
+    ``explore_fraction`` for ``t < D`` and twice it after. The last arc is refitted to ``Q_k``,
+    so the last segment takes up the difference. The local search of the iterations rarely
+    leaves a basin of ``d_k``; where the optimum moves to another one (growth passed from one
+    segment to another), such a start finds it. The start with the lowest inner maximum is
+    kept, if that is within :data:`_EXPLORE_SCREEN` times the main search's best so far.
 
-    Returns ``(other, other_best_x, other_state, ready)``: its iterate (``it``'s shape), best
-    ``x`` and state for :func:`minimax_iteration_kernel`, and whether it can be iterated.
+    ``it``: the main search's current iterate. Returns ``(other, ready)``: the explore iterate
+    (``ws.other`` or ``ws.probe``) and whether it can be iterated.
     """
     n = previous.shape[0] // 3
     k = n - 1
     directions = explore_direction_count(n)
-    other = make_state_kernel(n, m_inner)
-    probe = make_state_kernel(n, m_inner)
-    other_state = np.zeros(STATE_SIZE)
-    best = _EXPLORE_SCREEN * state[S_BEST]
+    other, probe = ws.other, ws.probe
+    fraction = options.explore_fraction
+    best = _EXPLORE_SCREEN * ws.main.best
     ready = False
-    for j in range(starts):
+    for j in range(options.explore_starts):
         t = (schedule + j) % (2 * directions)
-        x = probe[0]
-        probe[1][:] = previous
-        probe[12][:] = it[12]
+        x = probe.x
+        probe.config[:] = previous
+        probe.hints[:] = it.hints
         config_to_reduced_kernel(previous, x)
         explore_move_kernel(x, t % directions, fraction if t < directions else 2.0 * fraction,
-                            length_min, length_max)  # fmt: skip
-        if not evaluate_kernel(probe, target, length_min, length_max, theta_max, m_inner,
-                               vertices, count):  # fmt: skip
+                            limits.length_min, limits.length_max)  # fmt: skip
+        if not evaluate_kernel(probe, target, limits, m_inner, track):
             continue
         moved = 0.0
         for i in range(k):
             moved = max(moved, abs(x[i] - previous[i]))
-        top = np.sqrt(probe[10].max())
+        top = inner_max(probe)
         if moved > _BOUND_SLACK and top < best:
             best = top
             ready = True
             other, probe = probe, other
     if ready:
-        other_state[S_BEST] = best
-        other_state[S_LAMBDA] = _LAMBDA_START
-        other_state[S_TAU] = max(tau_frac * best, tau_min)
-    return other, other[0].copy(), other_state, ready
+        start_search(ws.explore, best, max(options.tau_frac * best, options.tau_min))
+        ws.explore.best_x[:] = other.x
+    return other, ready
 
 
 @njit(cache=True)
-def explore_merge_kernel(other, other_best_x, other_state, it, best_x, state):
-    """Take the explore start's iterate when its best inner maximum beats the main one's."""
-    state[S_ITER] += other_state[S_ITER]
-    state[S_EVALS] += other_state[S_EVALS]
-    if other_state[S_BEST] < state[S_BEST]:
-        copy_state_kernel(other, it)
-        best_x[:] = other_best_x
-        state[S_BEST] = other_state[S_BEST]
-        state[S_IMPROVED] = 1.0
-        state[S_EXPLORED] = 1.0
+def explore_merge_kernel(other, it, explore, main):
+    """Take the explore start's iterate ``other`` into ``it`` when the ``explore`` search's best
+    inner maximum beats the ``main`` one's; returns whether it did."""
+    main.iterations += explore.iterations
+    main.evals += explore.evals
+    if explore.best < main.best:
+        copy_iterate_kernel(other, it)
+        main.best_x[:] = explore.best_x
+        main.best = explore.best
+        main.improved = True
+        return True
+    return False
 
 
 @njit(cache=True)
-def refine_setup_kernel(config, previous, target, length_min, length_max, theta_max, m,
-                        m_inner, vertices, count, centers, radii, hints, inner_hints, iterations,
-                        tau_frac, tau_min, use_previous, growth, state):  # fmt: skip
-    """The start of :func:`refine_kernel`: exact ``d_k`` of the warm start and the iterates.
+def refine_setup_kernel(ws, config, previous, target, limits, track, options, hints,
+                        inner_hints, iterations):  # fmt: skip
+    """The start of a refine step: exact ``d_k`` of the warm start ``config`` and the starts.
 
-    Starts: the warm start; with ``use_previous`` the previous configuration with its last arc
-    refitted to ``Q_k``; with ``growth`` > 0, for each of the first n-1 segments, the previous
-    configuration with that segment lengthened by ``growth`` times the tip's last step
-    ``|Q_k - Q_{k-1}|`` (last arc refitted). The iterations start from the best on the inner
-    samples.
+    Starts: the warm start; with ``options.second_start`` the previous configuration with its
+    last arc refitted to ``Q_k``; with ``options.growth`` > 0, for each of the first n-1
+    segments, the previous configuration with that segment lengthened by ``growth`` times the
+    tip's last step ``|Q_k - Q_{k-1}|`` (last arc refitted). The iterations start from the
+    best on the inner samples (``ws.it``; ``ws.full`` holds the warm start on the metric's
+    samples, ``ws.warm_config`` and ``ws.warm_hints`` it after its restoration onto ``Q_k``).
 
-    Returns ``(full, it, trial, warm_config, warm_hints, best_x, ready)``: the full-sample
-    iterate (holding the warm start), the inner-sample iterate and its scratch, the warm start
-    (restored onto ``Q_k`` if PAHF missed it) and its hints, the best ``x`` so far and whether
-    iterations can run.
+    Returns ``(warm, restored, ready)``: the warm start's exact ``d_k`` (mm), whether it was
+    restored onto ``Q_k`` and whether iterations can run.
     """
     n = config.shape[0] // 3
-    full = make_state_kernel(n, m)
-    full[1][:] = config
-    full[12][:] = hints
-    refine_begin_kernel(full, target, length_min, length_max, theta_max, m, vertices, count,
-                        centers, radii, tau_frac, tau_min, state)  # fmt: skip
-    warm_config = full[1].copy()
-    warm_hints = full[12].copy()
-    best_x = full[0].copy()
-    it = make_state_kernel(n, m_inner)
-    trial = make_state_kernel(n, m_inner)
+    full, it, trial, search = ws.full, ws.it, ws.trial, ws.main
+    m, m_inner = options.samples, options.inner_samples
+    full.config[:] = config
+    full.hints[:] = hints
+    warm, restored = refine_begin_kernel(full, target, limits, m, track, options, search)
+    ws.warm_config[:] = full.config
+    ws.warm_hints[:] = full.hints
+    search.best_x[:] = full.x
     ready = False
-    if state[S_DONE] == 0.0 and iterations > 0:
-        it[0][:] = full[0]
-        it[1][:] = warm_config
-        it[12][:] = inner_hints
-        if evaluate_kernel(it, target, length_min, length_max, theta_max, m_inner, vertices,
-                           count):  # fmt: skip
-            state[S_BEST] = np.sqrt(it[10].max())
+    if not search.done and iterations > 0:
+        it.x[:] = full.x
+        it.config[:] = full.config
+        it.hints[:] = inner_hints
+        if evaluate_kernel(it, target, limits, m_inner, track):
+            search.best = inner_max(it)
             ready = True
-        if ready and use_previous:
+        if ready and options.second_start:
             # Second start: the previous shape with its last arc refitted to Q_k (the body stays
             # where it was); the iterations start from the better of the two.
-            previous_start_kernel(previous, -1, 0.0, trial, it, best_x, state, target,
-                                  length_min, length_max, theta_max, m_inner, vertices,
-                                  count)  # fmt: skip
-        if ready and growth > 0.0:
+            previous_start_kernel(previous, -1, 0.0, trial, it, search, target, limits, m_inner,
+                                  track)  # fmt: skip
+        if ready and options.growth > 0.0:
             # Growth starts: the previous shape with one of the first n-1 segments lengthened by
             # ``growth`` times the tip's last step (last arc refitted). The iterations alone
             # rarely move growth from the last segment to another one (the optimum often grows a
             # proximal segment while the others rest on a length bound).
+            vertices, count = track.vertices, track.count
             advance = 0.0
             for r in range(3):
                 advance += (vertices[count - 1, r] - vertices[count - 2, r]) ** 2
-            advance = growth * np.sqrt(advance)
+            advance = options.growth * np.sqrt(advance)
             for i in range(n - 1):
-                if previous[i] >= length_max[i] - _BOUND_SLACK:
+                if previous[i] >= limits.length_max[i] - _BOUND_SLACK:
                     continue  # clamped back, this start would be the second start
-                previous_start_kernel(previous, i, advance, trial, it, best_x, state, target,
-                                      length_min, length_max, theta_max, m_inner, vertices,
-                                      count)  # fmt: skip
-    return full, it, trial, warm_config, warm_hints, best_x, ready
+                previous_start_kernel(previous, i, advance, trial, it, search, target, limits,
+                                      m_inner, track)  # fmt: skip
+    return warm, restored, ready
 
 
 @njit(cache=True)
-def refine_fine_kernel(full, warm_config, warm_hints, best_x, target, length_min, length_max,
-                       theta_max, m, vertices, count, state):  # fmt: skip
-    """Move the best inner iterate into ``full`` (``m`` samples a segment, as the metric) for
-    the fine iterations; returns their scratch iterate and whether they can run.
+def refine_fine_kernel(full, ws, target, limits, track, options):
+    """Move the best inner iterate into ``full`` (the metric's samples) for the fine
+    iterations; returns whether they can run.
 
     On few samples the minimax pushes the maximum between them; the fine iterations, on the
     metric's own samples, take the last part of the way.
     """
-    n = full[1].shape[0] // 3
-    trial = make_state_kernel(n, m)
-    full[0][:] = best_x
-    full[1][:] = warm_config
-    full[12][:] = warm_hints
-    if not evaluate_kernel(full, target, length_min, length_max, theta_max, m, vertices, count):
-        return trial, False
-    state[S_BEST] = np.sqrt(full[10].max())
-    best_x[:] = full[0]
-    state[S_DONE] = 0.0
-    state[S_FULL] = 1.0
-    state[S_LAMBDA] = _LAMBDA_START
-    return trial, True
+    search = ws.main
+    full.x[:] = search.best_x
+    full.config[:] = ws.warm_config
+    full.hints[:] = ws.warm_hints
+    if not evaluate_kernel(full, target, limits, options.samples, track):
+        return False
+    search.best = inner_max(full)
+    search.best_x[:] = full.x
+    search.done = False
+    search.lam = _LAMBDA_START
+    return True
 
 
 @njit(cache=True)
-def refine_teardown_kernel(config, target, length_min, length_max, theta_max, m, vertices,
-                           count, centers, radii, hints, inner_hints, full, it, warm_config,
-                           warm_hints, best_x, ready, joints, frames, state):  # fmt: skip
-    """The end of :func:`refine_kernel`: the exact check, the result into ``config``, its joint
-    points and frames into ``joints`` (n+1, 3), ``frames`` (n+1, 3, 3); returns ``d_k``."""
+def refine_step_kernel(work, config, previous, target, count, explore, iterations, budget_s):
+    """Refine the warm start ``config`` (3n,) in place: up to ``iterations`` main iterations,
+    the explore start's, then the fine ones, within ``budget_s`` (s, ``np.inf``: no limit).
+
+    ``work``: the planner's :class:`RefineWork`; ``Gamma_k`` is ``work.vertices[:count]``.
+    ``previous`` (3n,): the previous configuration (the second, growth and explore starts);
+    ``explore``: the explore move of this step (-1: none). ``work.joints`` and
+    ``work.frames`` get the result's forward kinematics. With a budget, an iteration (main, then
+    explore, then fine) starts only if one as long as the longest so far (twice that for a fine
+    one), plus a reserve for the final check, still fits; with ``np.inf`` the result does not
+    depend on the machine's speed. Returns a :class:`StepReport`; its ``deviation_mm`` never
+    exceeds the warm start's.
+    """
+    start = monotonic_s()
+    ws, limits, options = work.workspace, work.limits, work.options
+    track = StepReference(work.vertices, count, work.centers, work.radii)
+    m, m_inner = options.samples, options.inner_samples
+    warm, restored, ready = refine_setup_kernel(ws, config, previous, target, limits, track,
+                                                options, work.hints, work.inner_hints,
+                                                iterations)  # fmt: skip
+    full, fine, it, trial = ws.full, ws.fine, ws.it, ws.trial
+    main = ws.main
+    # The exact check at the end costs about what the set-up did: keep that in reserve.
+    mark = monotonic_s()
+    clock = Clock(start, mark, 0.0, mark - start, budget_s)
+    explored = False
+    is_full = False
     if ready:
-        inner_hints[:] = it[12]
-    result = refine_finish_kernel(full, warm_config, warm_hints, best_x, target, length_min,
-                                  length_max, theta_max, m, vertices, count, centers, radii,
-                                  state)  # fmt: skip
-    config[:] = full[1]
-    hints[:] = full[12]
-    forward_kinematics_kernel(config, joints, frames)
+        it, trial, clock = iterate_kernel(it, trial, main, target, limits, m_inner, track,
+                                          options, ws.scratch, iterations, clock)  # fmt: skip
+        if (explore >= 0 and options.explore_iterations > 0
+                and clock.mark - start + clock.reserve < budget_s):  # fmt: skip
+            other, going = explore_setup_kernel(previous, explore, it, ws, target, limits,
+                                                m_inner, track, options)  # fmt: skip
+            if going:
+                resumed = Clock(start, monotonic_s(), clock.longest, clock.reserve, budget_s)
+                other, trial, after = iterate_kernel(
+                    other, trial, ws.explore, target, limits, m_inner, track, options,
+                    ws.scratch, options.explore_iterations, resumed,
+                )  # fmt: skip
+                clock = Clock(start, after.mark, after.longest, clock.reserve, budget_s)
+                explored = explore_merge_kernel(other, it, ws.explore, main)
+        if options.fine_iterations > 0 and clock.mark - start + clock.reserve < budget_s:
+            is_full = refine_fine_kernel(full, ws, target, limits, track, options)
+            # A fine iteration (the metric's samples) costs about twice an inner one.
+            fine_clock = Clock(start, clock.mark, 2.0 * clock.longest, clock.reserve, budget_s)
+            full, fine, _ = iterate_kernel(full, fine, main, target, limits, m, track, options,
+                                           ws.scratch,
+                                           options.fine_iterations if is_full else 0,
+                                           fine_clock)  # fmt: skip
+        work.inner_hints[:] = it.hints
+    deviation = refine_finish_kernel(full, ws.warm_config, ws.warm_hints, main, warm, is_full,
+                                     target, limits, m, track)  # fmt: skip
+    config[:] = full.config
+    work.hints[:] = full.hints
+    joints = work.joints
+    forward_kinematics_kernel(config, joints, work.frames)
     n = config.shape[0] // 3
     tip = 0.0
     for r in range(3):
         tip += (joints[n, r] - target[r]) ** 2
-    state[S_TIP] = np.sqrt(tip)
-    return result
-
-
-@njit(cache=True)
-def refine_kernel(config, previous, target, length_min, length_max, theta_max, m, m_inner,
-                  vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-                  tau_min, use_previous, growth, fine_iterations, explore, explore_starts,
-                  explore_fraction, explore_iterations, joints, frames, state):  # fmt: skip
-    """Refine the warm start ``config`` (3n,) in place with up to ``iterations`` iterations,
-    then up to ``fine_iterations`` on the metric's samples.
-
-    ``vertices[:count]`` is ``Gamma_k`` with chunk spheres ``centers``, ``radii``. ``d_k`` is
-    measured exactly on ``m`` samples a segment (``hints`` (n (m-1),): their nearest edges, kept
-    across steps); the first iterations use ``m_inner`` samples a segment (``inner_hints``
-    (n (m_inner-1),)), the fine ones ``m`` (:func:`refine_fine_kernel`). ``joints`` (n+1, 3)
-    and ``frames`` (n+1, 3, 3) get the result's forward kinematics, ``state``
-    (:data:`STATE_SIZE`,) the per-step scalars (``state[S_TIP]``: tip error, mm).
-    ``use_previous`` adds the previous configuration ``previous`` (3n,) with its last arc
-    refitted as a start; ``growth`` > 0 adds the growth starts of :func:`refine_setup_kernel`.
-    Returns the exact ``d_k`` (mm) of the result, never above the
-    warm start's.
-    """
-    full, it, trial, warm_config, warm_hints, best_x, ready = refine_setup_kernel(
-        config, previous, target, length_min, length_max, theta_max, m, m_inner, vertices,
-        count, centers, radii, hints, inner_hints, iterations, tau_frac, tau_min, use_previous,
-        growth, state)  # fmt: skip
-    if ready:
-        it, trial = iterate_kernel(it, trial, best_x, target, length_min, length_max, theta_max,
-                                   m_inner, vertices, count, tau_min, tau_frac, state,
-                                   iterations)  # fmt: skip
-        if explore >= 0 and explore_iterations > 0:
-            other, other_best_x, other_state, going = explore_setup_kernel(
-                previous, explore, explore_starts, explore_fraction, it, target, length_min,
-                length_max, theta_max, m_inner, vertices, count, tau_frac, tau_min,
-                state)  # fmt: skip
-            if going:
-                other, trial = iterate_kernel(other, trial, other_best_x, target, length_min,
-                                              length_max, theta_max, m_inner, vertices, count,
-                                              tau_min, tau_frac, other_state,
-                                              explore_iterations)  # fmt: skip
-                explore_merge_kernel(other, other_best_x, other_state, it, best_x, state)
-        if fine_iterations > 0:
-            fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_x, target,
-                                             length_min, length_max, theta_max, m, vertices,
-                                             count, state)  # fmt: skip
-            if going:
-                full, fine = iterate_kernel(full, fine, best_x, target, length_min, length_max,
-                                            theta_max, m, vertices, count, tau_min, tau_frac,
-                                            state, fine_iterations)  # fmt: skip
-    return refine_teardown_kernel(config, target, length_min, length_max, theta_max, m,
-                                  vertices, count, centers, radii, hints, inner_hints, full, it,
-                                  warm_config, warm_hints, best_x, ready, joints, frames,
-                                  state)  # fmt: skip
+    return StepReport(
+        deviation, np.sqrt(tip), warm, main.iterations, restored, explored, monotonic_s() - start
+    )

@@ -26,27 +26,15 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import PlannerError
+from contiplan.kinematics.limits import Limits
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
 from contiplan.planners._refine_kernels import (
-    ACCEPTED,
-    S_ELAPSED,
-    S_EXPLORED,
-    S_ITER,
-    S_RESTORED,
-    S_TIP,
-    S_WARM,
-    STATE_SIZE,
-    STOPPED,
+    RefineOptions,
     explore_direction_count,
-    explore_merge_kernel,
-    explore_setup_kernel,
-    minimax_iteration_kernel,
-    refine_fine_kernel,
-    refine_kernel,
-    refine_setup_kernel,
-    refine_teardown_kernel,
+    new_refine_work,
+    refine_step_kernel,
 )
 from contiplan.planners._refine_track import GrowingTrack
 from contiplan.planners.base import StepResult
@@ -64,109 +52,6 @@ DEFAULT_FINE_ITERATIONS = 1
 DEFAULT_EXPLORE_FRACTION = 0.25
 DEFAULT_EXPLORE_ITERATIONS = 4
 DEFAULT_EXPLORE_STARTS = 1
-
-
-_TIMED_KERNEL: Any = None
-
-
-def _timed_kernel() -> Any:
-    """The budgeted refine driver, compiled on first use.
-
-    It reads the monotonic clock through ``clock_gettime`` (a ctypes function, which numba cannot
-    cache, so only this small driver is compiled per process; the kernels it calls are cached).
-    """
-    global _TIMED_KERNEL
-    if _TIMED_KERNEL is not None:
-        return _TIMED_KERNEL
-    import ctypes
-    import sys
-
-    from numba import njit
-
-    try:
-        clock = ctypes.CDLL(None).clock_gettime
-    except (AttributeError, OSError):
-        raise PlannerError("budget_us needs clock_gettime (Linux or macOS)") from None
-    clock.argtypes = [ctypes.c_int, ctypes.c_void_p]
-    clock.restype = ctypes.c_int
-    monotonic = 6 if sys.platform == "darwin" else 1
-
-    @njit
-    def now(buffer):
-        clock(monotonic, buffer.ctypes.data)
-        return buffer[0] + 1e-9 * buffer[1]
-
-    @njit
-    def iterate(current, scratch, best_q, target, length_min, length_max, theta_max, m,
-                vertices, count, tau_min, tau_frac, state, limit, start, mark, longest, reserve,
-                budget_s, buffer):  # fmt: skip
-        # Up to ``limit`` iterations, each only if one as long as the longest so far still fits;
-        # returns the iterate and scratch (swapped on acceptance), the clock after the last
-        # iteration and the longest.
-        for _ in range(limit):
-            if mark - start + longest + reserve > budget_s:
-                break
-            status = minimax_iteration_kernel(current, scratch, best_q, target, length_min,
-                                              length_max, theta_max, m, vertices, count, tau_min,
-                                              tau_frac, state)  # fmt: skip
-            later = now(buffer)
-            longest = max(longest, later - mark)
-            mark = later
-            if status == ACCEPTED:
-                current, scratch = scratch, current
-            elif status == STOPPED:
-                break
-        return current, scratch, mark, longest
-
-    @njit
-    def timed(config, previous, target, length_min, length_max, theta_max, m, m_inner,
-              vertices, count, centers, radii, hints, inner_hints, iterations, tau_frac,
-              tau_min, use_previous, growth, fine_iterations, explore, explore_starts,
-              explore_fraction, explore_iterations, joints, frames, state, budget_s,
-              buffer):  # fmt: skip
-        start = now(buffer)
-        full, it, trial, warm_config, warm_hints, best_q, ready = refine_setup_kernel(
-            config, previous, target, length_min, length_max, theta_max, m, m_inner, vertices,
-            count, centers, radii, hints, inner_hints, iterations, tau_frac, tau_min,
-            use_previous, growth, state)  # fmt: skip
-        # The exact check at the end costs about what the set-up did: keep that in reserve.
-        mark = now(buffer)
-        reserve = mark - start
-        if ready:
-            it, trial, mark, longest = iterate(
-                it, trial, best_q, target, length_min, length_max, theta_max, m_inner, vertices,
-                count, tau_min, tau_frac, state, iterations, start, mark, 0.0, reserve, budget_s,
-                buffer)  # fmt: skip
-            if explore >= 0 and explore_iterations > 0 and mark - start + reserve < budget_s:
-                other, other_best, other_state, going = explore_setup_kernel(
-                    previous, explore, explore_starts, explore_fraction, it, target,
-                    length_min, length_max, theta_max, m_inner, vertices, count, tau_frac,
-                    tau_min, state)  # fmt: skip
-                if going:
-                    other, trial, mark, longest = iterate(
-                        other, trial, other_best, target, length_min, length_max, theta_max,
-                        m_inner, vertices, count, tau_min, tau_frac, other_state,
-                        explore_iterations, start, now(buffer), longest, reserve, budget_s,
-                        buffer)  # fmt: skip
-                    explore_merge_kernel(other, other_best, other_state, it, best_q, state)
-            if fine_iterations > 0 and mark - start + reserve < budget_s:
-                fine, going = refine_fine_kernel(full, warm_config, warm_hints, best_q, target,
-                                                 length_min, length_max, theta_max, m,
-                                                 vertices, count, state)  # fmt: skip
-                # A fine iteration (the metric's samples) costs about twice an inner one.
-                full, fine, _, _ = iterate(
-                    full, fine, best_q, target, length_min, length_max, theta_max, m, vertices,
-                    count, tau_min, tau_frac, state, fine_iterations if going else 0, start,
-                    mark, 2.0 * longest, reserve, budget_s, buffer)  # fmt: skip
-        deviation = refine_teardown_kernel(
-            config, target, length_min, length_max, theta_max, m, vertices, count, centers,
-            radii, hints, inner_hints, full, it, warm_config, warm_hints, best_q, ready, joints,
-            frames, state)  # fmt: skip
-        state[S_ELAPSED] = now(buffer) - start
-        return deviation
-
-    _TIMED_KERNEL = timed
-    return timed
 
 
 @register
@@ -260,9 +145,6 @@ class PAHFRefine(PAHF):
         self.explore_iterations = check_integer(explore_iterations, "explore_iterations", 0)
         self.explore_starts = check_integer(explore_starts, "explore_starts", 0)
         self.samples_per_segment = SAMPLES_PER_SEGMENT
-        self._state = np.zeros(STATE_SIZE)
-        self._clock = np.zeros(2, dtype=np.int64)
-        self._timed = None if self.budget_us is None else _timed_kernel()
         self._explore_cycle = 2 * explore_direction_count(robot.n) if robot.n >= 2 else 1
         super().__init__(robot, iv, scene, control_points, max_adjust_iterations, iv_source)
 
@@ -289,13 +171,35 @@ class PAHFRefine(PAHF):
         self._track = GrowingTrack(initial_backbone(self.initial_config_, self.samples_per_segment))
         self._hints = np.zeros(n * (self.samples_per_segment - 1), dtype=np.int64)
         self._inner_hints = np.zeros(n * (self.inner_samples - 1), dtype=np.int64)
-        self._state[:] = 0.0
+        self._work = None  # built on first use, again when the track's storage grows
         self._outside_s = 0.0
         self.warm_deviation_: list[float] = []
         self.deviation_: list[float] = []
         self.iterations_: list[int] = []
         self.explored_: list[bool] = []
         self._explore_next = 0
+
+    def __getstate__(self) -> dict[str, Any]:
+        # copy.deepcopy and pickle: the compiled work record is rebuilt from the arrays.
+        return {**self.__dict__, "_work": None}
+
+    def _refine_work(self) -> Any:
+        """The :class:`~contiplan.planners._refine_kernels.RefineWork` of this run: the limits,
+        options, track storage, hints and chain arrays (shared, not copied) and a workspace."""
+        track = self._track
+        if self._work is None or self._work_vertices is not track.vertices:
+            options = RefineOptions(
+                self.samples_per_segment, self.inner_samples, self.fine_iterations,
+                self.explore_iterations, self.explore_starts, self.explore_fraction,
+                self.tau_frac, self.tau_min, self.second_start, self.growth_starts,
+            )  # fmt: skip
+            self._work = new_refine_work(
+                Limits(self._length_min, self._length_max, self._theta_max), options,
+                track.vertices, track.centers, track.radii, self._hints, self._inner_hints,
+                self._joints, self._frames,
+            )  # fmt: skip
+            self._work_vertices = track.vertices
+        return self._work
 
     def _step(self, target: np.ndarray) -> StepResult:
         start = time.perf_counter()
@@ -310,59 +214,45 @@ class PAHFRefine(PAHF):
             # The explore moves in turn, ``explore_starts`` a step.
             explore = self._explore_next
             self._explore_next = (explore + self.explore_starts) % self._explore_cycle
-        args = (
-            config, self.config_, target, self._length_min, self._length_max, self._theta_max,
-            self.samples_per_segment, self.inner_samples, track.vertices, track.count,
-            track.centers, track.radii, self._hints, self._inner_hints, self.iterations,
-            self.tau_frac, self.tau_min, self.second_start, self.growth_starts,
-            self.fine_iterations, explore, self.explore_starts, self.explore_fraction,
-            self.explore_iterations, self._joints, self._frames, self._state,
-        )  # fmt: skip
-        timed_s = None
-        if self._timed is None:
-            deviation = refine_kernel(*args)
-        else:
+        iterations, budget_s, timed = self.iterations, math.inf, False
+        if self.budget_us is not None:
             called = time.perf_counter()
-            # What the step spends outside the driver (the call, the work after it) is known
-            # from the steps before: keep it out of the driver's share.
-            left_s = 1e-6 * self.budget_us - (called - start) - self._outside_s
-            # Not yet compiled (the warm-up step of a run): compile it now, not in a timed step.
-            compiled = bool(self._timed.signatures)
-            if left_s > 0.0 or not compiled:
-                deviation = self._timed(*args, left_s, self._clock)
-                timed_s = self._state[S_ELAPSED] if compiled else None
-            elif warm.tip_error_mm <= self.tip_tolerance_mm:
-                # PAHF alone used the budget up. No driver call means no new estimate of the
+            # What the step spends outside the kernel (the call, the work after it) is known
+            # from the steps before: keep it out of the kernel's share.
+            budget_s = 1e-6 * self.budget_us - (called - start) - self._outside_s
+            timed = budget_s > 0.0
+            if not timed:
+                # PAHF alone used the budget up. No kernel call means no new estimate of the
                 # time outside it: let the old one shrink, else a too large one would stay.
                 self._outside_s *= 0.5
-                self.warm_deviation_.append(math.nan)
-                self.deviation_.append(math.nan)
-                self.iterations_.append(0)
-                self.explored_.append(False)
-                return warm
-            else:
-                # PAHF used the budget up and a limit kept its tip off Q_k: put the tip back on
-                # it without iterations, else one slow step would end the run.
-                self._outside_s *= 0.5
-                deviation = refine_kernel(*args[:14], 0, *args[15:])
-        state = self._state
-        tip_error = float(state[S_TIP])
+                if warm.tip_error_mm <= self.tip_tolerance_mm:
+                    self.warm_deviation_.append(math.nan)
+                    self.deviation_.append(math.nan)
+                    self.iterations_.append(0)
+                    self.explored_.append(False)
+                    return warm
+                # A limit kept PAHF's tip off Q_k: put it back on without iterations, else one
+                # slow step would end the run.
+                iterations, budget_s = 0, math.inf
+        report = refine_step_kernel(self._refine_work(), config, self.config_, target,
+                                    track.count, explore, iterations, budget_s)  # fmt: skip
+        deviation, tip_error = report.deviation_mm, report.tip_error_mm
         if self.scene is not None and not self._keeps_clearance(config, warm.config):
             config = warm.config.copy()
             forward_kinematics_kernel(config, self._joints, self._frames)
-            # S_WARM is PAHF's d_k unless the start was restored onto Q_k (then unknown here).
-            deviation = math.nan if state[S_RESTORED] else float(state[S_WARM])
+            # The warm start's d_k is PAHF's unless it was restored onto Q_k (then unknown).
+            deviation = math.nan if report.restored else report.warm_deviation_mm
             tip_error = warm.tip_error_mm
         self._config[:] = config
-        self.warm_deviation_.append(float(state[S_WARM]))
-        self.deviation_.append(float(deviation))
-        self.iterations_.append(int(state[S_ITER]))
-        self.explored_.append(bool(state[S_EXPLORED]))
+        self.warm_deviation_.append(report.warm_deviation_mm)
+        self.deviation_.append(deviation)
+        self.iterations_.append(report.iterations)
+        self.explored_.append(report.explored)
         limit = warm.limit if tip_error > self.tip_tolerance_mm else ""
-        if timed_s is not None:
-            # A running mean of the time outside the driver, deaf to the scheduler's outliers
+        if timed:
+            # A running mean of the time outside the kernel, deaf to the scheduler's outliers
             # (a single slow step would otherwise starve the next ones).
-            outside_s = time.perf_counter() - called - timed_s
+            outside_s = time.perf_counter() - called - report.elapsed_s
             estimate = self._outside_s
             self._outside_s = (
                 outside_s

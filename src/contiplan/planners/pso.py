@@ -22,13 +22,14 @@ default ``w = 0.7298, c1 = c2 = 1.49618`` are Clerc's constriction coefficients.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from contiplan.errors import PlannerError
 from contiplan.kinematics.curvature import curvature_from_config
+from contiplan.kinematics.limits import Limits
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
@@ -69,20 +70,62 @@ def _particle_config(x, previous, n, config):
     config[3 * n - 1] = previous[3 * n - 1]
 
 
+class Swarm(NamedTuple):
+    """One step's swarm, P particles of ``d = 3(n-1)`` coordinates, ``I`` iterations.
+
+    Attributes:
+        positions: Initial particles (P, d); updated in place.
+        velocities: Initial velocities (P, d); updated in place.
+        random1, random2: Uniform [0, 1) numbers (I, P, d) of the two attraction terms.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    random1: np.ndarray
+    random2: np.ndarray
+
+
+class SwarmCoefficients(NamedTuple):
+    """The update's coefficients: ``inertia``, ``c1``, ``c2`` and the per-component velocity
+    cap ``velocity_max`` (d,)."""
+
+    inertia: float
+    c1: float
+    c2: float
+    velocity_max: np.ndarray
+
+
+class ScoreScratch(NamedTuple):
+    """Scratch of :func:`_score`: a configuration (3n,), backbone samples (n m, 3) and the
+    frame ``(rotation (3, 3), origin (3,))`` of :func:`project_tip_kernel`."""
+
+    config: np.ndarray
+    samples: np.ndarray
+    rotation: np.ndarray
+    origin: np.ndarray
+
+
 @njit(cache=True)
-def _score(x, previous, n, target, length_min, length_max, theta_max, vertices, count, centers,
-           radii, m, bound, config, samples, work_r, work_o):  # fmt: skip
-    """Squared deviation of particle ``x`` (or a value above ``bound``); fills ``config``."""
+def _score(x, previous, target, limits, reference, m, bound, scratch):
+    """Squared deviation of particle ``x`` from ``reference`` (``Gamma_k``) or a value above
+    ``bound``; fills ``scratch.config``."""
+    n = previous.shape[0] // 3
+    config = scratch.config
     _particle_config(x, previous, n, config)
-    miss = project_tip_kernel(config, target, length_min, length_max, theta_max, work_r, work_o)
+    miss = project_tip_kernel(config, target, limits.length_min, limits.length_max,
+                              limits.theta_max, scratch.rotation, scratch.origin)  # fmt: skip
     if miss > 1e-9:
         return _INFEASIBLE + miss
-    backbone_kernel(config, m, samples)
-    return bounded_deviation_kernel(samples, vertices, count, centers, radii, CHUNK_EDGES, bound)
+    backbone_kernel(config, m, scratch.samples)
+    return bounded_deviation_kernel(scratch.samples, reference.vertices, reference.count,
+                                    reference.centers, reference.radii, CHUNK_EDGES,
+                                    bound)  # fmt: skip
 
 
 @njit(cache=True)
-def _clip_particle(x, n, length_min, length_max, theta_max):
+def _clip_particle(x, n, limits):
+    """Clip particle ``x`` (3(n-1),) to the ``limits`` in place (lengths, then bending)."""
+    length_min, length_max, theta_max = limits
     k = n - 1
     for i in range(k):
         x[i] = min(max(x[i], length_min[i]), length_max[i])
@@ -94,44 +137,35 @@ def _clip_particle(x, n, length_min, length_max, theta_max):
 
 
 @njit(cache=True)
-def pso_step_kernel(previous, target, length_min, length_max, theta_max, vertices, count,
-                    centers, radii, m,
-                    positions, velocities, random1, random2, inertia, c1, c2, velocity_max,
-                    history, best_config):  # fmt: skip
+def pso_step_kernel(swarm, coefficients, limits, reference, previous, target, m, history,
+                    best_config):  # fmt: skip
     """One PSO step; returns the best score (``d_k^2``, or above 1e12 if nothing is feasible).
 
     Args:
+        swarm: The :class:`Swarm` (its particles and velocities are updated in place).
+        coefficients: The :class:`SwarmCoefficients`.
+        limits: The robot's :class:`~contiplan.kinematics.limits.Limits`.
+        reference: ``Gamma_k`` (:class:`~contiplan.planners.objective.StepReference`).
         previous: The previous configuration (3n,).
         target: ``Q_k`` (3,).
-        length_min, length_max, theta_max: Limits (n,).
-        vertices, count: ``Gamma_k`` as ``vertices[:count]`` (count, 3).
-        centers, radii: Bounding spheres of its edge runs (:class:`StepReference`).
         m: Backbone samples per segment.
-        positions: Initial particles (P, 3(n-1)); updated in place.
-        velocities: Initial velocities (P, 3(n-1)); updated in place.
-        random1, random2: Uniform [0, 1) numbers (iterations, P, 3(n-1)).
-        inertia, c1, c2: PSO coefficients.
-        velocity_max: Per-component velocity cap (3(n-1),).
         history: Out, best score after each iteration (iterations + 1,); entry 0 is the start.
         best_config: Out, the best configuration (3n,).
     """
+    positions, velocities, random1, random2 = swarm
+    inertia, c1, c2, velocity_max = coefficients
     n = previous.shape[0] // 3
     particles, dims = positions.shape
     iterations = random1.shape[0]
-    config = np.empty(3 * n)
-    samples = np.empty((n * m, 3))
-    work_r = np.empty((3, 3))
-    work_o = np.empty(3)
+    scratch = ScoreScratch(np.empty(3 * n), np.empty((n * m, 3)), np.empty((3, 3)), np.empty(3))
     personal = positions.copy()
     personal_score = np.empty(particles)
     best_index = 0
     for p in range(particles):
-        _clip_particle(positions[p], n, length_min, length_max, theta_max)
+        _clip_particle(positions[p], n, limits)
         personal[p] = positions[p]
-        personal_score[p] = _score(positions[p], previous, n, target, length_min, length_max,
-                                   theta_max, vertices, count, centers, radii, m, np.inf,
-                                   config, samples,
-                                   work_r, work_o)  # fmt: skip
+        personal_score[p] = _score(positions[p], previous, target, limits, reference, m, np.inf,
+                                   scratch)  # fmt: skip
         if personal_score[p] < personal_score[best_index]:
             best_index = p
     best = personal[best_index].copy()
@@ -146,12 +180,10 @@ def pso_step_kernel(previous, target, length_min, length_max, theta_max, vertice
                 v = min(max(v, -velocity_max[d]), velocity_max[d])
                 velocities[p, d] = v
                 positions[p, d] += v
-            _clip_particle(positions[p], n, length_min, length_max, theta_max)
+            _clip_particle(positions[p], n, limits)
             # Only whether the particle beats its own best matters: stop scoring above it.
             bound = np.sqrt(personal_score[p]) if personal_score[p] < _INFEASIBLE else np.inf
-            score = _score(positions[p], previous, n, target, length_min, length_max, theta_max,
-                           vertices, count, centers, radii, m, bound, config, samples, work_r,
-                           work_o)  # fmt: skip
+            score = _score(positions[p], previous, target, limits, reference, m, bound, scratch)
             if score < personal_score[p]:
                 personal_score[p] = score
                 personal[p] = positions[p]
@@ -160,7 +192,8 @@ def pso_step_kernel(previous, target, length_min, length_max, theta_max, vertice
                     best[:] = positions[p]
         history[it + 1] = best_score
     _particle_config(best, previous, n, best_config)
-    project_tip_kernel(best_config, target, length_min, length_max, theta_max, work_r, work_o)
+    project_tip_kernel(best_config, target, limits.length_min, limits.length_max,
+                       limits.theta_max, scratch.rotation, scratch.origin)  # fmt: skip
     return best_score
 
 
@@ -228,7 +261,8 @@ class PSO(Planner):
         self._spread = np.concatenate(
             [np.full(robot.n - 1, self.spread_mm), np.full(2 * (robot.n - 1), self.spread_rad)]
         )
-        self._velocity_max = 4.0 * self._spread
+        self._coefficients = SwarmCoefficients(self.inertia, self.c1, self.c2, 4.0 * self._spread)
+        self._limits_record = Limits(self._length_min, self._length_max, self._theta_max)
         self._dims = dims
         self._work_r = np.empty((3, 3))
         self._work_o = np.empty(3)
@@ -276,10 +310,8 @@ class PSO(Planner):
             random2 = rng.random((self.iterations, *shape))
             history = np.empty(self.iterations + 1)
             pso_step_kernel(
-                previous, target, self._length_min, self._length_max, self._theta_max,
-                ref.vertices, ref.count, ref.centers, ref.radii, self.samples_per_segment,
-                positions, velocities, random1,
-                random2, self.inertia, self.c1, self.c2, self._velocity_max, history,
+                Swarm(positions, velocities, random1, random2), self._coefficients,
+                self._limits_record, ref, previous, target, self.samples_per_segment, history,
                 best_config,
             )  # fmt: skip
             self.history_ = np.sqrt(np.where(history < _INFEASIBLE, history, np.inf))
