@@ -33,10 +33,9 @@ from contiplan.kinematics.limits import Limits
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
+from contiplan.paths.polyline import Polyline, bounded_max_kernel
 from contiplan.planners.base import Planner, StepResult
 from contiplan.planners.objective import (
-    CHUNK_EDGES,
-    bounded_deviation_kernel,
     initial_backbone,
     project_tip_kernel,
     step_reference,
@@ -117,9 +116,8 @@ def _score(x, previous, target, limits, reference, m, bound, scratch):
     if miss > 1e-9:
         return _INFEASIBLE + miss
     backbone_kernel(config, m, scratch.samples)
-    return bounded_deviation_kernel(scratch.samples, reference.vertices, reference.count,
-                                    reference.centers, reference.radii, CHUNK_EDGES,
-                                    bound)  # fmt: skip
+    line = Polyline(reference.vertices, reference.centers, reference.radii)
+    return bounded_max_kernel(scratch.samples, line, reference.count, bound * bound)
 
 
 @njit(cache=True)
