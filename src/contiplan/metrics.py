@@ -11,11 +11,7 @@ import numpy as np
 from numba import njit
 
 from contiplan.kinematics.pcc import backbone_kernel, backbone_points, joint_points
-from contiplan.paths.polyline import (
-    max_distance_kernel,
-    # planners/_refine_track.py imports it from here until it uses the polyline kernels
-    segment_residual_kernel,  # noqa: F401
-)
+from contiplan.paths.polyline import max_distance_kernel
 
 SAMPLES_PER_SEGMENT = 20
 

@@ -384,8 +384,7 @@ def test_nearest_search_matches_brute_force():
     local_residuals = np.empty((80, 3))
     local_nearest_kernel(samples, track.vertices, track.count, hints, dist2, local_residuals)
     assert np.all(dist2 >= brute - 1e-9)
-    worst = exact_max_kernel(samples, track.vertices, track.count, track.centers, track.radii,
-                             hints, dist2, local_residuals)  # fmt: skip
+    worst = exact_max_kernel(samples, track.line, track.count, hints, dist2, local_residuals)
     assert worst == pytest.approx(brute.max(), abs=1e-9)
     top = int(np.argmax(brute))
     np.testing.assert_allclose(local_residuals[top], residuals[top], atol=1e-9)

@@ -61,6 +61,7 @@ from contiplan.kinematics.curvature import (
     chain_segment_kernel,
 )
 from contiplan.kinematics.pcc import forward_kinematics_kernel
+from contiplan.paths.polyline import Polyline
 from contiplan.planners._clock import monotonic_s
 from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
 from contiplan.planners.objective import BEND_LEVER_MM, StepReference
@@ -902,8 +903,9 @@ def inner_max(it):
 def exact_max(it, track):
     """Exact largest distance of iterate ``it``'s samples to ``track`` (mm), from its local
     search values (corrected in place, :func:`exact_max_kernel`)."""
-    return np.sqrt(exact_max_kernel(it.samples, track.vertices, track.count, track.centers,
-                                    track.radii, it.hints, it.dist2, it.residuals))  # fmt: skip
+    line = Polyline(track.vertices, track.centers, track.radii)
+    return np.sqrt(exact_max_kernel(it.samples, line, track.count, it.hints, it.dist2,
+                                    it.residuals))  # fmt: skip
 
 
 @njit(cache=True)

@@ -195,8 +195,8 @@ class PAHFRefine(PAHF):
             )  # fmt: skip
             self._work = new_refine_work(
                 Limits(self._length_min, self._length_max, self._theta_max), options,
-                track.vertices, track.centers, track.radii, self._hints, self._inner_hints,
-                self._joints, self._frames,
+                track.line.vertices, track.line.centers, track.line.radii, self._hints,
+                self._inner_hints, self._joints, self._frames,
             )  # fmt: skip
             self._work_vertices = track.vertices
         return self._work
