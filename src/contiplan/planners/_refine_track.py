@@ -27,6 +27,10 @@ from contiplan.paths.polyline import (
     segment_residual_kernel,
 )
 
+# The family's edge test compiled inline into the local search's loops (a plain call there made
+# the whole pahf-refine step 7 % slower; the function itself is the same).
+_edge_test = njit(cache=True, inline="always")(segment_residual_kernel.py_func)
+
 # Half-width (edges) of the window a local search starts with, before walking downhill.
 _WINDOW = 1
 
@@ -49,7 +53,7 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         be = lo
         rx, ry, rz = 0.0, 0.0, 0.0
         for v in range(lo, hi + 1):
-            e2, ex, ey, ez = segment_residual_kernel(px, py, pz, vertices, v)
+            e2, ex, ey, ez = _edge_test(px, py, pz, vertices, v)
             if e2 < best:
                 best, be, rx, ry, rz = e2, v, ex, ey, ez
         # Walk on while one of the next two edges is nearer (a zero-length or a collinear
@@ -57,13 +61,13 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         if be == lo:
             v = lo - 1
             while v >= 0:
-                e2, ex, ey, ez = segment_residual_kernel(px, py, pz, vertices, v)
+                e2, ex, ey, ez = _edge_test(px, py, pz, vertices, v)
                 if e2 < best:
                     best, be, rx, ry, rz = e2, v, ex, ey, ez
                     v -= 1
                     continue
                 if v >= 1:
-                    e2, ex, ey, ez = segment_residual_kernel(px, py, pz, vertices, v - 1)
+                    e2, ex, ey, ez = _edge_test(px, py, pz, vertices, v - 1)
                     if e2 < best:
                         best, be, rx, ry, rz = e2, v - 1, ex, ey, ez
                         v -= 2
@@ -72,13 +76,13 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         if be == hi:
             v = hi + 1
             while v < edges:
-                e2, ex, ey, ez = segment_residual_kernel(px, py, pz, vertices, v)
+                e2, ex, ey, ez = _edge_test(px, py, pz, vertices, v)
                 if e2 < best:
                     best, be, rx, ry, rz = e2, v, ex, ey, ez
                     v += 1
                     continue
                 if v + 1 < edges:
-                    e2, ex, ey, ez = segment_residual_kernel(px, py, pz, vertices, v + 1)
+                    e2, ex, ey, ez = _edge_test(px, py, pz, vertices, v + 1)
                     if e2 < best:
                         best, be, rx, ry, rz = e2, v + 1, ex, ey, ez
                         v += 2
