@@ -97,12 +97,16 @@ _EXPLORE_SCREEN = 2.0
 # --- records ----------------------------------------------------------------------------------
 
 
-@structref.register
-class IterateType(types.StructRef):
-    """numba type of :class:`Iterate`."""
+class _Record(types.StructRef):
+    """A structref type whose fields keep the types given (literal types widened)."""
 
     def preprocess_fields(self, fields):
         return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+@structref.register
+class IterateType(_Record):
+    """numba type of :class:`Iterate`."""
 
 
 class Iterate(structref.StructRefProxy):
@@ -121,39 +125,6 @@ class Iterate(structref.StructRefProxy):
         residuals: Sample minus its nearest point (S, 3), mm.
         hints: Nearest edge of each sample (S,) int64.
     """
-
-    def __new__(
-        cls,
-        x,
-        config,
-        q,
-        local_r,
-        local_p,
-        local_dr,
-        local_dp,
-        world_r,
-        world_o,
-        samples,
-        dist2,
-        residuals,
-        hints,
-    ):
-        return structref.StructRefProxy.__new__(
-            cls,
-            x,
-            config,
-            q,
-            local_r,
-            local_p,
-            local_dr,
-            local_dp,
-            world_r,
-            world_o,
-            samples,
-            dist2,
-            residuals,
-            hints,
-        )
 
 
 structref.define_proxy(
@@ -178,11 +149,8 @@ structref.define_proxy(
 
 
 @structref.register
-class MinimaxScratchType(types.StructRef):
+class MinimaxScratchType(_Record):
     """numba type of :class:`MinimaxScratch`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(kind)) for name, kind in fields)
 
 
 class MinimaxScratch(structref.StructRefProxy):
@@ -193,73 +161,6 @@ class MinimaxScratch(structref.StructRefProxy):
     ``free`` (int64); (p, p) ``hess``, ``system``, ``inverse``, ``low``; and the dual QP's
     (S, S) ``quad``, (S,) ``support`` (bool), ``index`` (int64), (S+1, S+1) ``kkt``, (S+1,)
     ``rhs``, ``solution``."""
-
-    def __new__(
-        cls,
-        rows,
-        a_mat,
-        a_inv,
-        b_mat,
-        tip_map,
-        reduced,
-        projected,
-        d,
-        weights,
-        values,
-        dual,
-        peak,
-        grads,
-        gfree,
-        mapped,
-        gbar,
-        normal,
-        bent,
-        step,
-        free,
-        hess,
-        system,
-        inverse,
-        low,
-        quad,
-        support,
-        index,
-        kkt,
-        rhs,
-        solution,
-    ):
-        return structref.StructRefProxy.__new__(
-            cls,
-            rows,
-            a_mat,
-            a_inv,
-            b_mat,
-            tip_map,
-            reduced,
-            projected,
-            d,
-            weights,
-            values,
-            dual,
-            peak,
-            grads,
-            gfree,
-            mapped,
-            gbar,
-            normal,
-            bent,
-            step,
-            free,
-            hess,
-            system,
-            inverse,
-            low,
-            quad,
-            support,
-            index,
-            kkt,
-            rhs,
-            solution,
-        )
 
 
 structref.define_proxy(
@@ -351,11 +252,8 @@ class StepReport(NamedTuple):
 
 
 @structref.register
-class SearchType(types.StructRef):
+class SearchType(_Record):
     """numba type of :class:`Search`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(kind)) for name, kind in fields)
 
 
 class Search(structref.StructRefProxy):
@@ -365,11 +263,6 @@ class Search(structref.StructRefProxy):
     (no further iteration can help), ``iterations`` and ``evals`` (trial evaluations, a
     diagnostic)."""
 
-    def __new__(cls, lam, tau, best, best_x, improved, done, iterations, evals):
-        return structref.StructRefProxy.__new__(
-            cls, lam, tau, best, best_x, improved, done, iterations, evals
-        )
-
 
 structref.define_proxy(
     Search, SearchType, ["lam", "tau", "best", "best_x", "improved", "done", "iterations", "evals"]
@@ -377,11 +270,8 @@ structref.define_proxy(
 
 
 @structref.register
-class WorkspaceType(types.StructRef):
+class WorkspaceType(_Record):
     """numba type of :class:`Workspace`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(kind)) for name, kind in fields)
 
 
 class Workspace(structref.StructRefProxy):
@@ -395,24 +285,6 @@ class Workspace(structref.StructRefProxy):
         main, explore: The searches from the main start and from the explore start.
         scratch: :class:`MinimaxScratch`.
     """
-
-    def __new__(
-        cls, full, fine, it, trial, other, probe, warm_config, warm_hints, main, explore, scratch
-    ):
-        return structref.StructRefProxy.__new__(
-            cls,
-            full,
-            fine,
-            it,
-            trial,
-            other,
-            probe,
-            warm_config,
-            warm_hints,
-            main,
-            explore,
-            scratch,
-        )
 
 
 structref.define_proxy(
@@ -435,11 +307,8 @@ structref.define_proxy(
 
 
 @structref.register
-class RefineWorkType(types.StructRef):
+class RefineWorkType(_Record):
     """numba type of :class:`RefineWork`."""
-
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(kind)) for name, kind in fields)
 
 
 class RefineWork(structref.StructRefProxy):
@@ -449,13 +318,6 @@ class RefineWork(structref.StructRefProxy):
     (the nearest edges of the metric's and the inner samples), ``joints`` (n+1, 3) and
     ``frames`` (n+1, 3, 3) (the planner's, given the result's forward kinematics) and
     ``workspace``."""
-
-    def __new__(cls, limits, options, vertices, centers, radii, hints, inner_hints, joints,
-                frames, workspace):  # fmt: skip
-        return structref.StructRefProxy.__new__(
-            cls, limits, options, vertices, centers, radii, hints, inner_hints, joints, frames,
-            workspace,
-        )  # fmt: skip
 
 
 structref.define_proxy(
