@@ -54,7 +54,7 @@ def bend_functions_kernel(theta):
     return bend_functions_sin_cos_kernel(theta, np.sin(theta), np.cos(theta))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def segment_curvature_kernel(length, kx, ky, rotation, position, d_rotation, d_position):
     """Local transform of one segment and its partials with respect to ``(L, kx, ky)``.
 
