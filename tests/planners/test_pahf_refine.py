@@ -270,6 +270,17 @@ def test_time_budget_bounds_the_iterations(sim3):
     np.testing.assert_array_equal(tiny.configs, PAHF(sim3).track(path).configs)
 
 
+def test_a_budget_that_never_binds_gives_the_untimed_result(sim3):
+    """One driver: with a budget far above any step's time, every configuration equals the run
+    without a budget (the clock is read but never decides)."""
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path2"])
+    untimed = PAHFRefine(sim3).track(path)
+    planner = PAHFRefine(sim3, budget_us=1e9)
+    timed = planner.track(path)
+    np.testing.assert_array_equal(timed.configs, untimed.configs)
+    assert max(planner.iterations_) > PAHFRefine(sim3).iterations  # explore and fine ran too
+
+
 def test_time_budget_recovers_from_a_slow_stretch(sim3):
     """After a stretch in which the time outside the compiled driver looked huge (as after a
     pause of the machine), a generous budget lets the iterations run again within a few steps
