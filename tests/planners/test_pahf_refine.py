@@ -16,9 +16,10 @@ from contiplan.obstacles.scene import Scene, Sphere
 from contiplan.paths.path import Path
 from contiplan.paths.polyline import nearest_points_kernel
 from contiplan.planners._refine_kernels import (
-    chain_kernel,
+    Iterate,
+    chain_iterate_kernel,
     inverse_spd_kernel,
-    make_state,
+    new_minimax_scratch,
     positions_kernel,
     sample_jacobian_kernel,
 )
@@ -152,7 +153,9 @@ def test_minimax_step_matches_a_general_solver():
         root = rng.normal(size=(size, size))
         curvature = root @ root.T + 0.5 * np.eye(size)
         step, weights = np.empty(size), np.empty(count)
-        minimax_step_kernel(gradients, values, count, np.linalg.inv(curvature), step, weights)
+        scratch = new_minimax_scratch(size // 3 + 1, count)  # room for `size` variables
+        minimax_step_kernel(gradients, values, count, size, np.linalg.inv(curvature), step,
+                            weights, scratch)  # fmt: skip
 
         def model(s, g=gradients, v=values, c=curvature):
             return np.max(v + g @ s) + 0.5 * s @ c @ s
@@ -265,6 +268,17 @@ def test_time_budget_bounds_the_iterations(sim3):
     # A budget too small for any iteration leaves PAHF's answer.
     tiny = PAHFRefine(sim3, budget_us=1e-3).track(path)
     np.testing.assert_array_equal(tiny.configs, PAHF(sim3).track(path).configs)
+
+
+def test_a_budget_that_never_binds_gives_the_untimed_result(sim3):
+    """One driver: with a budget far above any step's time, every configuration equals the run
+    without a budget (the clock is read but never decides)."""
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path2"])
+    untimed = PAHFRefine(sim3).track(path)
+    planner = PAHFRefine(sim3, budget_us=1e9)
+    timed = planner.track(path)
+    np.testing.assert_array_equal(timed.configs, untimed.configs)
+    assert max(planner.iterations_) > PAHFRefine(sim3).iterations  # explore and fine ran too
 
 
 def test_time_budget_recovers_from_a_slow_stretch(sim3):
@@ -381,11 +395,25 @@ def test_nearest_search_matches_brute_force():
     local_residuals = np.empty((80, 3))
     local_nearest_kernel(samples, track.vertices, track.count, hints, dist2, local_residuals)
     assert np.all(dist2 >= brute - 1e-9)
-    worst = exact_max_kernel(samples, track.vertices, track.count, track.centers, track.radii,
-                             hints, dist2, local_residuals)  # fmt: skip
+    worst = exact_max_kernel(samples, track.line, track.count, hints, dist2, local_residuals)
     assert worst == pytest.approx(brute.max(), abs=1e-9)
     top = int(np.argmax(brute))
     np.testing.assert_allclose(local_residuals[top], residuals[top], atol=1e-9)
+
+
+def _iterate(n: int, m: int) -> tuple[Iterate, dict[str, np.ndarray]]:
+    """An iterate (n segments, m samples a segment) whose arrays the test holds (the compiled
+    record shares them)."""
+    total = n * (m - 1)
+    arrays = {
+        "x": np.zeros(3 * (n - 1)), "config": np.zeros(3 * n), "q": np.zeros(3 * n),
+        "local_r": np.zeros((n, 3, 3)), "local_p": np.zeros((n, 3)),
+        "local_dr": np.zeros((n, 3, 3, 3)), "local_dp": np.zeros((n, 3, 3)),
+        "world_r": np.zeros((n + 1, 3, 3)), "world_o": np.zeros((n + 1, 3)),
+        "samples": np.zeros((total, 3)), "dist2": np.zeros(total),
+        "residuals": np.zeros((total, 3)), "hints": np.zeros(total, dtype=np.int64),
+    }  # fmt: skip
+    return Iterate(*arrays.values()), arrays
 
 
 def test_samples_and_jacobian_match_the_curvature_module():
@@ -395,14 +423,15 @@ def test_samples_and_jacobian_match_the_curvature_module():
         q = np.concatenate([rng.uniform(20, 90, n), rng.uniform(-1.2, 1.2, 2 * n)])
         q[n] = q[2 * n] = 0.0  # one straight segment
         samples, jacobian = backbone_jacobian(q, m)
-        state = make_state(n, m)
-        chain_kernel(q, *state[3:9])
+        it, arrays = _iterate(n, m)
+        arrays["q"][:] = q
+        chain_iterate_kernel(it)
         got = np.empty_like(samples)
-        positions_kernel(q, m, state[7], state[8], got)
+        positions_kernel(q, m, arrays["world_r"], arrays["world_o"], got)
         np.testing.assert_allclose(got, samples, atol=1e-10)
         rows = np.empty((3, 3 * n))
         for s in range(len(samples)):
-            sample_jacobian_kernel(q, m, s, *state[3:8], rows)
+            sample_jacobian_kernel(it, m, s, rows)
             np.testing.assert_allclose(rows, jacobian[s], atol=1e-9)
 
 
@@ -411,10 +440,10 @@ def test_small_spd_inverse():
     rng = np.random.default_rng(7)
     a = rng.normal(size=(6, 6))
     matrix = a @ a.T + 0.1 * np.eye(6)
-    out = np.empty((6, 6))
-    assert inverse_spd_kernel(matrix, out)
+    out, low = np.empty((6, 6)), np.empty((6, 6))
+    assert inverse_spd_kernel(matrix, 6, out, low)
     np.testing.assert_allclose(out, np.linalg.inv(matrix), rtol=1e-10)
-    assert not inverse_spd_kernel(-matrix, out)
+    assert not inverse_spd_kernel(-matrix, 6, out, low)
 
 
 def test_deviations_of_a_run_use_the_metric_track(sim3):

@@ -104,8 +104,8 @@ class _Track:
         backbone_kernel(config, self.samples_per_segment, self.samples)
         local_nearest_kernel(self.samples, track.vertices, track.count, self.hints, self.dist2,
                              self.residuals)  # fmt: skip
-        worst = exact_max_kernel(self.samples, track.vertices, track.count, track.centers,
-                                 track.radii, self.hints, self.dist2, self.residuals)  # fmt: skip
+        worst = exact_max_kernel(self.samples, track.line, track.count, self.hints, self.dist2,
+                                 self.residuals)  # fmt: skip
         return math.sqrt(worst)
 
 
