@@ -48,3 +48,7 @@ class ClusterError(ContiplanError):
 
 class ModelError(FileFormatError):
     """A trained IV model file is corrupted, foreign, or made for another robot."""
+
+
+class ContiplanWarning(UserWarning):
+    """A result is still computed, but slower or less certain than usual (the text says why)."""

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from contiplan.errors import InvalidInputError, SceneError
+from contiplan.obstacles.bvh import NODE_COUNT, NODE_FIRST
 from contiplan.obstacles.scene import (
     KIND_BOX,
     KIND_CAPSULE,
@@ -55,13 +56,15 @@ def test_packed_arrays_follow_file_order():
         (Sphere([1, 2, 3], 4), Mesh(tri, solid=False), Capsule([0, 0, 0], [0, 0, 5], 1),
          Box([1, 1, 1], [2, 4, 6])),
     )  # fmt: skip
-    prims, radii, triangles, meshes = scene.arrays
+    prims, radii, bvh, meshes = scene.arrays
     assert prims[:, 0].tolist() == [KIND_SPHERE, KIND_CAPSULE, KIND_BOX]
     assert prims[:, 1].tolist() == [0, 2, 3]
     np.testing.assert_allclose(prims[2, 2:], [1, 1, 1, 1, 2, 3])
     np.testing.assert_allclose(radii, [4, 1, 0])
-    assert triangles.shape == (1, 3, 3)
-    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0])
+    assert bvh.triangles.shape == (1, 3, 3) and bvh.nodes[:, [NODE_FIRST, NODE_COUNT]].tolist() == [
+        [0, 1]
+    ]
+    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0, 0, 0])
 
 
 def test_describe_and_to_dict():

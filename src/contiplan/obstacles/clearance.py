@@ -5,9 +5,12 @@ The clearance of a body point is that distance minus the radius of the segment i
 negative means contact. The body is the backbone sampled uniformly in arc length
 (:data:`CLEARANCE_SAMPLES` points a segment, both ends included).
 
-Meshes: the distance is exact (closest point on every triangle, skipped when the mesh's
-bounding box is already farther than the best obstacle so far); a closed mesh is a solid whose
-inside is told by the generalised winding number, an open one is a thin shell.
+Meshes: the distance is exact, the closest point on the nearest triangle, found through the
+mesh's bounding-volume hierarchy (:mod:`contiplan.obstacles.bvh`) in time that grows with
+log(triangles); the whole mesh is skipped when its bounding box is already farther than the
+best obstacle so far. A closed mesh is a solid whose inside is told by the angle-weighted
+pseudo-normal of the closest feature; a mesh flagged solid that is not closed falls back to the
+generalised winding number (O(triangles) a query); an open one is a thin shell.
 """
 
 from __future__ import annotations
@@ -17,6 +20,11 @@ from numba import njit
 
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
+from contiplan.obstacles.bvh import (
+    closest_feature_kernel,
+    closest_triangle_kernel,
+    pseudo_normal_kernel,
+)
 from contiplan.obstacles.scene import Scene
 
 # Backbone samples a segment for reported clearances (finer than the tracking metric's 20,
@@ -29,41 +37,8 @@ _TINY = 1e-12
 @njit(cache=True)
 def closest_on_triangle_kernel(px, py, pz, tri):
     """Closest point (x, y, z) to ``p`` on the triangle ``tri`` (3, 3) (Ericson, 5.1.5)."""
-    ax, ay, az = tri[0, 0], tri[0, 1], tri[0, 2]
-    abx, aby, abz = tri[1, 0] - ax, tri[1, 1] - ay, tri[1, 2] - az
-    acx, acy, acz = tri[2, 0] - ax, tri[2, 1] - ay, tri[2, 2] - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return ax, ay, az
-    bpx, bpy, bpz = px - tri[1, 0], py - tri[1, 1], pz - tri[1, 2]
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return tri[1, 0], tri[1, 1], tri[1, 2]
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
-        return ax + v * abx, ay + v * aby, az + v * abz
-    cpx, cpy, cpz = px - tri[2, 0], py - tri[2, 1], pz - tri[2, 2]
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return tri[2, 0], tri[2, 1], tri[2, 2]
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
-        return ax + w * acx, ay + w * acy, az + w * acz
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        bcx, bcy, bcz = tri[2, 0] - tri[1, 0], tri[2, 1] - tri[1, 1], tri[2, 2] - tri[1, 2]
-        return tri[1, 0] + w * bcx, tri[1, 1] + w * bcy, tri[1, 2] + w * bcz
-    denom = 1.0 / (va + vb + vc)
-    v = vb * denom
-    w = vc * denom
-    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
+    x, y, z, _ = closest_feature_kernel(px, py, pz, tri)
+    return x, y, z
 
 
 @njit(cache=True)
@@ -132,35 +107,38 @@ def primitive_distance_kernel(px, py, pz, row, radius, normal):
 
 
 @njit(cache=True)
-def mesh_distance_kernel(px, py, pz, triangles, mesh, bound, normal):
+def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
     """Signed distance of ``p`` to one packed mesh, or ``bound`` if it cannot be smaller.
 
-    ``mesh`` is a mesh row (10,); ``normal`` gets the outward unit normal when the distance is
+    ``bvh`` holds the scene's mesh index (:class:`contiplan.obstacles.bvh.BVHArrays`),
+    ``mesh`` is a mesh row (12,); ``normal`` gets the outward unit normal when the distance is
     below ``bound``.
     """
     ox = max(mesh[4] - px, 0.0, px - mesh[7])
     oy = max(mesh[5] - py, 0.0, py - mesh[8])
     oz = max(mesh[6] - pz, 0.0, pz - mesh[9])
     box_distance = np.sqrt(ox * ox + oy * oy + oz * oz)
-    start, end = int(mesh[1]), int(mesh[2])
     solid = mesh[3] > 0.5
     inside_box = box_distance == 0.0
     # Outside the box the distance is at least the box distance; inside a solid it may be
-    # negative, so a solid mesh is always searched when the point is inside its box.
+    # negative, so a solid mesh is searched without a bound when the point is inside its box.
     if box_distance >= bound and not (solid and inside_box):
         return bound
-    best = np.inf
-    bx, by, bz = 0.0, 0.0, 0.0
-    for t in range(start, end):
-        cx, cy, cz = closest_on_triangle_kernel(px, py, pz, triangles[t])
-        d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
-        if d2 < best:
-            best = d2
-            bx, by, bz = cx, cy, cz
-    distance = np.sqrt(best)
-    if solid and inside_box and abs(winding_number_kernel(px, py, pz, triangles, start, end)) > 0.5:
-        _set(normal, bx - px, by - py, bz - pz)
-        return -distance
+    limit = np.inf if (solid and inside_box) else bound * bound
+    d2, t, feature, bx, by, bz = closest_triangle_kernel(px, py, pz, bvh, int(mesh[10]), limit)
+    if t < 0:
+        return bound
+    distance = np.sqrt(d2)
+    if solid and inside_box:
+        if mesh[11] > 0.5:  # closed: the pseudo-normal of the closest feature tells the side
+            nx, ny, nz = pseudo_normal_kernel(bvh, t, feature)
+            inside = (px - bx) * nx + (py - by) * ny + (pz - bz) * nz < 0.0
+        else:  # flagged solid but open: the winding number, O(triangles)
+            start, end = int(mesh[1]), int(mesh[2])
+            inside = abs(winding_number_kernel(px, py, pz, bvh.triangles, start, end)) > 0.5
+        if inside:
+            _set(normal, bx - px, by - py, bz - pz)
+            return -distance
     if distance >= bound:
         return bound
     _set(normal, px - bx, py - by, pz - bz)
@@ -168,7 +146,7 @@ def mesh_distance_kernel(px, py, pz, triangles, mesh, bound, normal):
 
 
 @njit(cache=True)
-def point_distance_kernel(px, py, pz, primitives, radii, triangles, meshes, bound, normal):
+def point_distance_kernel(px, py, pz, primitives, radii, bvh, meshes, bound, normal):
     """Signed distance of ``p`` to the nearest obstacle and that obstacle's index.
 
     Returns ``(distance, index)``; ``(bound, -1)`` when no obstacle is nearer than ``bound``.
@@ -184,7 +162,7 @@ def point_distance_kernel(px, py, pz, primitives, radii, triangles, meshes, boun
             best_index = int(primitives[k, 1])
             normal[0], normal[1], normal[2] = trial[0], trial[1], trial[2]
     for k in range(meshes.shape[0]):
-        d = mesh_distance_kernel(px, py, pz, triangles, meshes[k], best, trial)
+        d = mesh_distance_kernel(px, py, pz, bvh, meshes[k], best, trial)
         if d < best:
             best = d
             best_index = int(meshes[k, 0])
@@ -193,18 +171,18 @@ def point_distance_kernel(px, py, pz, primitives, radii, triangles, meshes, boun
 
 
 @njit(cache=True)
-def points_distance_kernel(points, primitives, radii, triangles, meshes, out, normals, index):
+def points_distance_kernel(points, primitives, radii, bvh, meshes, out, normals, index):
     """Signed distances (p,), outward normals (p, 3) and obstacle indices (p,) of ``points``."""
     for s in range(points.shape[0]):
         d, k = point_distance_kernel(points[s, 0], points[s, 1], points[s, 2], primitives,
-                                     radii, triangles, meshes, np.inf, normals[s])  # fmt: skip
+                                     radii, bvh, meshes, np.inf, normals[s])  # fmt: skip
         out[s] = d
         index[s] = k
 
 
 @njit(cache=True)
 def body_clearance_kernel(config, segment_radii, samples_per_segment, primitives, radii,
-                          triangles, meshes, samples, out):  # fmt: skip
+                          bvh, meshes, samples, out):  # fmt: skip
     """Clearance (mm) of every backbone sample of ``config``; returns the smallest.
 
     ``samples`` (n*m, 3) is scratch space for the backbone, ``out`` (n*m,) gets the clearances.
@@ -216,7 +194,7 @@ def body_clearance_kernel(config, segment_radii, samples_per_segment, primitives
     smallest = np.inf
     for s in range(n * m):
         d, _ = point_distance_kernel(samples[s, 0], samples[s, 1], samples[s, 2], primitives,
-                                     radii, triangles, meshes, np.inf, normal)  # fmt: skip
+                                     radii, bvh, meshes, np.inf, normal)  # fmt: skip
         out[s] = d - segment_radii[s // m]
         if out[s] < smallest:
             smallest = out[s]

@@ -9,20 +9,30 @@ arrays, so they compare by identity; compare ``Scene.to_dict()`` for equal conte
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from contiplan.errors import SceneError
+from contiplan.errors import ContiplanWarning, SceneError
+from contiplan.obstacles.bvh import (
+    NODE_COUNT,
+    NODE_FIRST,
+    BVHArrays,
+    MeshIndex,
+    build_index,
+    check_index,
+    empty_arrays,
+)
 
 # Row layout of the primitive table handed to the kernels (8 columns): kind, obstacle index,
 # then 6 numbers of geometry.
 KIND_SPHERE, KIND_CAPSULE, KIND_BOX = 0, 1, 2
 PRIMITIVE_COLUMNS = 8
 # Row layout of the mesh table: obstacle index, first triangle, end triangle, solid flag,
-# then the bounding box min (3) and max (3).
-MESH_COLUMNS = 10
+# the bounding box min (3) and max (3), root node of its tree, closed flag.
+MESH_COLUMNS = 12
 
 
 def check_point(value: object, what: str) -> np.ndarray:
@@ -125,15 +135,21 @@ class Box:
 class Mesh:
     """A triangle mesh: a solid when closed (watertight), else a thin shell.
 
+    Its spatial index (:mod:`contiplan.obstacles.bvh`) is built on construction unless given.
+    A mesh flagged ``solid`` that is not closed gets a :class:`ContiplanWarning`; its inside is
+    then told by the generalised winding number, which visits every triangle.
+
     Attributes:
         triangles: Vertices of each triangle, shape (t, 3, 3), mm.
         solid: Whether points can be inside (closed mesh); clearance is then signed.
         name: Label used in messages (the file name when loaded).
+        index: The spatial index; degenerate triangles are left out of it and counted.
     """
 
     triangles: np.ndarray
     solid: bool = True
     name: str = "mesh"
+    index: MeshIndex | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -148,8 +164,24 @@ class Mesh:
         if not np.all(np.isfinite(triangles)):
             raise SceneError(f"{self.name}: mesh vertices must be finite (no NaN or inf)")
         triangles.setflags(write=False)
+        index = self.index
+        if index is not None and not check_index(index, triangles):
+            raise SceneError(f"{self.name}: the given index does not fit the triangles")
+        if index is None:
+            index = build_index(triangles)
+        if index.degenerate == len(triangles):
+            raise SceneError(f"{self.name}: all {len(triangles)} triangles are degenerate")
         object.__setattr__(self, "triangles", triangles)
         object.__setattr__(self, "solid", bool(self.solid))
+        object.__setattr__(self, "index", index)
+        if self.solid and not index.closed:
+            warnings.warn(
+                f"mesh {self.name} is flagged solid but not closed ({index.open_edges} edges "
+                "not shared by exactly two triangles): its inside is told by the winding "
+                "number, which visits every triangle a query",
+                ContiplanWarning,
+                stacklevel=2,
+            )
 
 
 Primitive = Sphere | Capsule | Box
@@ -163,14 +195,16 @@ class SceneArrays(NamedTuple):
         primitives: One row per sphere, capsule or box, shape (k, 8), laid out as in
             :func:`pack_primitive`.
         capsule_radius: Radius of each primitive row, shape (k,), mm (0 for boxes).
-        triangles: All mesh triangles stacked, shape (T, 3, 3), mm.
-        meshes: One row per mesh, shape (M, 10): obstacle index, first and end triangle,
-            solid flag, bounding box min (3) and max (3).
+        bvh: The meshes' indices stacked (triangles, normals, tree nodes), see
+            :class:`contiplan.obstacles.bvh.BVHArrays`.
+        meshes: One row per mesh, shape (M, 12): obstacle index, first and end triangle in
+            ``bvh.triangles``, solid flag, bounding box min (3) and max (3), root node in the
+            ``bvh`` node arrays, closed flag (1: signed by pseudo-normals).
     """
 
     primitives: np.ndarray
     capsule_radius: np.ndarray
-    triangles: np.ndarray
+    bvh: BVHArrays
     meshes: np.ndarray
 
 
@@ -246,28 +280,45 @@ class Scene:
 
 
 def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
-    rows, radii, triangle_blocks, mesh_rows = [], [], [], []
-    start = 0
+    rows, radii, indices, mesh_rows = [], [], [], []
+    start = node = 0
     for index, obstacle in enumerate(obstacles):
         if isinstance(obstacle, Mesh):
-            tris = obstacle.triangles
-            flat = tris.reshape(-1, 3)
-            end = start + len(tris)
-            mesh_rows.append([index, start, end, float(obstacle.solid),
-                              *flat.min(axis=0), *flat.max(axis=0)])  # fmt: skip
-            triangle_blocks.append(tris)
-            start = end
+            bvh = obstacle.index.arrays
+            end = start + len(bvh.triangles)
+            mesh_rows.append([index, start, end, float(obstacle.solid), *bvh.nodes[0, :6], node,
+                              float(obstacle.index.closed)])  # fmt: skip
+            indices.append((bvh, start, node))
+            start, node = end, node + len(bvh.nodes)
         else:
             row, radius = pack_primitive(obstacle, index)
             rows.append(row)
             radii.append(radius)
     primitives = np.array(rows, dtype=float).reshape(-1, PRIMITIVE_COLUMNS)
-    triangles = (
-        np.ascontiguousarray(np.concatenate(triangle_blocks)) if triangle_blocks
-        else np.zeros((0, 3, 3))
-    )  # fmt: skip
     meshes = np.array(mesh_rows, dtype=float).reshape(-1, MESH_COLUMNS)
-    packed = SceneArrays(primitives, np.array(radii, dtype=float), triangles, meshes)
-    for array in packed:
+    radii_array = np.array(radii, dtype=float)
+    for array in (primitives, meshes, radii_array):
         array.setflags(write=False)
-    return packed
+    return SceneArrays(primitives, radii_array, _stack(indices), meshes)
+
+
+def _stack(indices: list[tuple[BVHArrays, int, int]]) -> BVHArrays:
+    """One tree array set for all meshes: child and leaf rows shifted by each mesh's offsets."""
+    if not indices:
+        return empty_arrays()
+    if len(indices) == 1:
+        return indices[0][0]  # no copy of a large mesh's index
+    node_blocks = []
+    for bvh, triangle_offset, node_offset in indices:
+        nodes = bvh.nodes.copy()
+        nodes[:, NODE_FIRST] += np.where(nodes[:, NODE_COUNT] > 0, triangle_offset, node_offset)
+        node_blocks.append(nodes)
+    fields = {
+        name: np.concatenate([getattr(bvh, name) for bvh, _, _ in indices])
+        for name in BVHArrays._fields
+        if name != "nodes"
+    }
+    stacked = BVHArrays(**fields, nodes=np.concatenate(node_blocks))
+    for array in stacked:
+        array.setflags(write=False)
+    return stacked

@@ -1,0 +1,499 @@
+"""A bounding-volume hierarchy over a mesh's triangles: exact distance and sign in log time.
+
+The index is an axis-aligned bounding-box tree, flattened into arrays (:class:`BVHArrays`) for
+the compiled clearance kernels. It is built once per mesh: each node's triangles are split at
+the median centroid along the longest axis of their centroids' box (quickselect, O(t log t)),
+down to leaves of at most :data:`LEAF_SIZE` triangles; each node keeps its axis-aligned box and
+an oriented box whose first axis is its triangles' mean normal. A query walks the tree depth
+first, nearer child first, and skips every node whose boxes are no nearer than the best
+triangle so far,
+so the closest point is the same as visiting every triangle (the same arithmetic,
+:func:`closest_feature_kernel`) in time that grows with log(triangles) for points near the
+surface.
+
+Inside or outside a closed mesh is told by the angle-weighted pseudo-normal of the closest
+feature (face, edge or vertex; Baerentzen and Aanaes, IEEE TVCG 11(3), 2005): the point is
+inside when ``(p - closest) . pseudo_normal < 0``. This is exact for a closed, consistently
+oriented 2-manifold; the normals are flipped at build time if the mesh is oriented inwards.
+
+Degenerate triangles (area below ``DEGENERATE_RELATIVE_AREA`` times their longest edge squared)
+are left out of the index and counted. A mesh is closed when every edge (vertices merged by
+exact coordinates) is shared by exactly two of its triangles.
+
+The index can be cached next to its mesh file (:func:`read_cached_index`,
+:func:`write_cached_index`), keyed by the SHA-256 of the file's bytes and the load options.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+# Most triangles in a leaf (smaller: deeper tree, fewer triangle tests a query).
+LEAF_SIZE = 4
+# A triangle is degenerate when |(b - a) x (c - a)| <= this times its longest edge squared.
+DEGENERATE_RELATIVE_AREA = 1e-12
+# Depth-first traversal stack; a median-split tree over 2^60 triangles is shallower.
+_STACK = 64
+# Bumped whenever the cache's layout or the build changes (a cache of another version is rebuilt).
+INDEX_VERSION = 1
+CACHE_SUFFIX = ".contiplan-bvh.npz"
+
+# Closest-feature codes of closest_feature_kernel: the face, vertex a/b/c, edge ab/ac/bc.
+FEATURE_FACE = 0
+FEATURE_VERTEX = 1  # + 0, 1, 2 for a, b, c
+FEATURE_EDGE = 4  # + 0, 1, 2 for ab, ac, bc
+_EDGES = ((0, 1), (0, 2), (1, 2))  # in the order of the FEATURE_EDGE codes
+# Node row layout (see BVHArrays.nodes): boxes, oriented box axes and extents, first, count.
+NODE_COLUMNS = 24
+_FRAME, NODE_FIRST, NODE_COUNT = 6, 21, 22
+
+
+class BVHArrays(NamedTuple):
+    """The flattened tree and the triangles it holds, for the compiled kernels.
+
+    Attributes:
+        triangles: Triangles in leaf order, degenerate ones left out, shape (t, 3, 3), mm.
+        order: Row of each in the mesh's own triangle array, shape (t,).
+        face_normal: Outward unit normal of each triangle, shape (t, 3).
+        edge_normal: Angle-weighted pseudo-normal of each triangle's edges ab, ac, bc,
+            shape (t, 3, 3) (unit).
+        vertex_normal: Angle-weighted pseudo-normal of each triangle's vertices a, b, c,
+            shape (t, 3, 3) (unit).
+        nodes: One row of :data:`NODE_COLUMNS` numbers per node (node 0 is the root), so that
+            a node is read from one place: its axis-aligned box (min (3), max (3), mm); an
+            oriented box that holds its triangles, for each of three orthonormal axes (the
+            first the node's mean normal) the axis (3) and the least and greatest projections
+            of the vertices on it (mm); then ``first`` and ``count``: an inner node has
+            ``count = 0`` and children ``first`` and ``first + 1``, a leaf holds the
+            triangles ``first : first + count``. Shape (N, 24).
+    """
+
+    triangles: np.ndarray
+    order: np.ndarray
+    face_normal: np.ndarray
+    edge_normal: np.ndarray
+    vertex_normal: np.ndarray
+    nodes: np.ndarray
+
+
+class MeshIndex(NamedTuple):
+    """The index of one mesh and what its build found.
+
+    Attributes:
+        arrays: The tree (its node 0 is the root).
+        degenerate: Degenerate triangles left out.
+        open_edges: Edges not shared by exactly two triangles (0: the mesh is closed).
+        inward: Whether the mesh was oriented inwards (its normals were flipped).
+    """
+
+    arrays: BVHArrays
+    degenerate: int
+    open_edges: int
+    inward: bool
+
+    @property
+    def closed(self) -> bool:
+        """Whether every edge is shared by exactly two triangles (a solid can be signed)."""
+        return self.open_edges == 0
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the index arrays, bytes."""
+        return int(sum(a.nbytes for a in self.arrays))
+
+
+def empty_arrays() -> BVHArrays:
+    """A tree with no triangles and no nodes (same dtypes and ranks as a built one)."""
+    return BVHArrays(
+        np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)),
+        np.zeros((0, 3, 3)), np.zeros((0, NODE_COLUMNS)),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def closest_feature_kernel(px, py, pz, tri):
+    """Closest point to ``p`` on the triangle ``tri`` (3, 3) and its feature (Ericson, 5.1.5).
+
+    Returns ``(x, y, z, feature)``, ``feature`` one of the ``FEATURE_*`` codes.
+    """
+    ax, ay, az = tri[0, 0], tri[0, 1], tri[0, 2]
+    abx, aby, abz = tri[1, 0] - ax, tri[1, 1] - ay, tri[1, 2] - az
+    acx, acy, acz = tri[2, 0] - ax, tri[2, 1] - ay, tri[2, 2] - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return ax, ay, az, 1
+    bpx, bpy, bpz = px - tri[1, 0], py - tri[1, 1], pz - tri[1, 2]
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return tri[1, 0], tri[1, 1], tri[1, 2], 2
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return ax + v * abx, ay + v * aby, az + v * abz, 4
+    cpx, cpy, cpz = px - tri[2, 0], py - tri[2, 1], pz - tri[2, 2]
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return tri[2, 0], tri[2, 1], tri[2, 2], 3
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return ax + w * acx, ay + w * acy, az + w * acz, 5
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        bcx, bcy, bcz = tri[2, 0] - tri[1, 0], tri[2, 1] - tri[1, 1], tri[2, 2] - tri[1, 2]
+        return tri[1, 0] + w * bcx, tri[1, 1] + w * bcy, tri[1, 2] + w * bcz, 6
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 0
+
+
+@njit(cache=True)
+def _node_distance2(px, py, pz, nodes, node, best2):
+    """A lower bound of the squared distance from ``p`` to the triangles of ``node``: to its
+    axis-aligned box or to its oriented box, whichever is farther (both hold the triangles; on
+    a smooth surface the oriented box is much thinner, which keeps far queries from opening
+    many leaves). The oriented box is skipped when the aligned one already reaches ``best2``."""
+    row = nodes[node]
+    ox = max(row[0] - px, 0.0, px - row[3])
+    oy = max(row[1] - py, 0.0, py - row[4])
+    oz = max(row[2] - pz, 0.0, pz - row[5])
+    aligned = ox * ox + oy * oy + oz * oz
+    if aligned >= best2:
+        return aligned
+    oriented = 0.0
+    for k in range(_FRAME, NODE_FIRST, 5):
+        s = row[k] * px + row[k + 1] * py + row[k + 2] * pz
+        e = max(row[k + 3] - s, 0.0, s - row[k + 4])
+        oriented += e * e
+    return max(aligned, oriented)
+
+
+@njit(cache=True)
+def closest_triangle_kernel(px, py, pz, bvh, root, best2):
+    """Nearest triangle of the tree at ``root`` to ``p`` if nearer than ``sqrt(best2)``.
+
+    Returns ``(d2, t, feature, x, y, z)``: squared distance (mm^2), the triangle's row in
+    ``bvh.triangles``, its closest feature and the closest point; ``t = -1`` (and
+    ``d2 = best2``) when no triangle is nearer than ``sqrt(best2)``.
+    """
+    nodes, tris = bvh.nodes, bvh.triangles
+    stack = np.empty(_STACK, np.int64)
+    bounds = np.empty(_STACK)
+    best_t, best_f = -1, 0
+    bx, by, bz = 0.0, 0.0, 0.0
+    d = _node_distance2(px, py, pz, nodes, root, best2)
+    if d >= best2:
+        return best2, best_t, best_f, bx, by, bz
+    stack[0], bounds[0], top = root, d, 1
+    while top > 0:
+        top -= 1
+        if bounds[top] >= best2:
+            continue  # the best improved since this node was pushed
+        node = stack[top]
+        first, count = int(nodes[node, NODE_FIRST]), int(nodes[node, NODE_COUNT])
+        if count > 0:
+            for t in range(first, first + count):
+                cx, cy, cz, f = closest_feature_kernel(px, py, pz, tris[t])
+                d2 = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2
+                if d2 < best2:
+                    best2, best_t, best_f = d2, t, f
+                    bx, by, bz = cx, cy, cz
+            continue
+        near, far = first, first + 1
+        d_near = _node_distance2(px, py, pz, nodes, near, best2)
+        d_far = _node_distance2(px, py, pz, nodes, far, best2)
+        if d_far < d_near:
+            near, far, d_near, d_far = far, near, d_far, d_near
+        if d_far < best2:  # pushed first, so popped after the nearer child
+            stack[top], bounds[top] = far, d_far
+            top += 1
+        if d_near < best2:
+            stack[top], bounds[top] = near, d_near
+            top += 1
+    return best2, best_t, best_f, bx, by, bz
+
+
+@njit(cache=True)
+def pseudo_normal_kernel(bvh, t, feature):
+    """Unit pseudo-normal (x, y, z) of the closest ``feature`` (a ``FEATURE_*`` code) of ``t``."""
+    if feature == FEATURE_FACE:
+        n = bvh.face_normal[t]
+    elif feature < FEATURE_EDGE:
+        n = bvh.vertex_normal[t, feature - FEATURE_VERTEX]
+    else:
+        n = bvh.edge_normal[t, feature - FEATURE_EDGE]
+    return n[0], n[1], n[2]
+
+
+@njit(cache=True)
+def _select_kernel(order, centroid, axis, lo, hi, k):
+    """Reorder ``order[lo:hi]`` so that ``order[k]`` has the k-th smallest centroid on ``axis``,
+    none after it smaller and none before it larger (Hoare's quickselect)."""
+    hi -= 1
+    while hi > lo:
+        pivot = centroid[order[(lo + hi) // 2], axis]
+        i, j = lo, hi
+        while i <= j:
+            while centroid[order[i], axis] < pivot:
+                i += 1
+            while centroid[order[j], axis] > pivot:
+                j -= 1
+            if i <= j:
+                order[i], order[j] = order[j], order[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(cache=True)
+def _frame_kernel(normal, frame):
+    """Rows of ``frame`` (3, 3): the unit ``normal`` and two unit vectors perpendicular to it."""
+    frame[0, :] = normal
+    # the coordinate axis least aligned with the normal, made perpendicular to it
+    axis = int(np.argmin(np.abs(normal)))
+    e = np.zeros(3)
+    e[axis] = 1.0
+    e -= normal[axis] * normal
+    e /= np.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
+    frame[1, :] = e
+    frame[2, 0] = normal[1] * e[2] - normal[2] * e[1]
+    frame[2, 1] = normal[2] * e[0] - normal[0] * e[2]
+    frame[2, 2] = normal[0] * e[1] - normal[1] * e[0]
+
+
+@njit(cache=True)
+def _build_kernel(tris, area_normal, leaf_size, order, nodes):
+    """Median-split tree over ``tris`` (t, 3, 3) with area-weighted normals (t, 3); returns the
+    node count. ``order`` (t,) is permuted into leaf order; ``nodes`` has >= 2t - 1 rows."""
+    t = order.shape[0]
+    stack = np.empty((2 * _STACK, 3), np.int64)
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, t
+    top, count = 1, 1
+    centroid = np.empty((t, 3))
+    for r in range(t):
+        for c in range(3):
+            centroid[r, c] = (tris[r, 0, c] + tris[r, 1, c] + tris[r, 2, c]) / 3.0
+    cmin, cmax, normal, frame = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+    while top > 0:
+        top -= 1
+        node, start, end = stack[top, 0], stack[top, 1], stack[top, 2]
+        row = nodes[node]
+        row[0:3], row[3:6] = np.inf, -np.inf
+        cmin[:], cmax[:], normal[:] = np.inf, -np.inf, 0.0
+        for i in range(start, end):
+            r = order[i]
+            for c in range(3):
+                normal[c] += area_normal[r, c]
+                cmin[c] = min(cmin[c], centroid[r, c])
+                cmax[c] = max(cmax[c], centroid[r, c])
+                for v in range(3):
+                    row[c] = min(row[c], tris[r, v, c])
+                    row[3 + c] = max(row[3 + c], tris[r, v, c])
+        # the oriented box's first axis is the mean normal: thin where the surface is smooth
+        norm = np.sqrt(normal[0] ** 2 + normal[1] ** 2 + normal[2] ** 2)
+        if norm > 0.0:
+            normal /= norm
+        else:
+            normal[:] = 0.0, 0.0, 1.0
+        _frame_kernel(normal, frame)
+        for k in range(3):
+            low, high = np.inf, -np.inf
+            for i in range(start, end):
+                r = order[i]
+                for v in range(3):
+                    s = frame[k, 0] * tris[r, v, 0] + frame[k, 1] * tris[r, v, 1]
+                    s += frame[k, 2] * tris[r, v, 2]
+                    low, high = min(low, s), max(high, s)
+            c = _FRAME + 5 * k
+            row[c], row[c + 1], row[c + 2] = frame[k, 0], frame[k, 1], frame[k, 2]
+            row[c + 3], row[c + 4] = low, high
+        if end - start <= leaf_size:
+            row[NODE_FIRST], row[NODE_COUNT] = start, end - start
+            continue
+        axis = int(np.argmax(cmax - cmin))
+        mid = (start + end) // 2
+        _select_kernel(order, centroid, axis, start, end, mid)
+        row[NODE_FIRST], row[NODE_COUNT] = count, 0
+        stack[top, 0], stack[top, 1], stack[top, 2] = count + 1, mid, end
+        stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = count, start, mid
+        top += 2
+        count += 2
+    return count
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return vectors / np.where(norm > 0.0, norm, 1.0)
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.einsum("ij,ij->i", u, v))
+
+
+def _vertex_ids(triangles: np.ndarray) -> np.ndarray:
+    """Ids (t, 3) of the vertices, equal for bitwise equal coordinates (-0.0 as 0.0)."""
+    flat = np.ascontiguousarray(triangles.reshape(-1, 3) + 0.0)
+    keys = flat.view(np.dtype((np.void, flat.dtype.itemsize * 3))).ravel()
+    return np.unique(keys, return_inverse=True)[1].reshape(-1, 3).astype(np.int64)
+
+
+def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
+    """Build the index of a mesh.
+
+    Args:
+        triangles: The mesh, shape (T, 3, 3), mm.
+        leaf_size: Most triangles a leaf (>= 1).
+
+    Returns:
+        The :class:`MeshIndex`; its arrays are read-only.
+    """
+    triangles = np.ascontiguousarray(triangles, dtype=float)
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    cross = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(cross, axis=1)
+    longest2 = np.max([np.sum((b - a) ** 2, 1), np.sum((c - a) ** 2, 1),
+                       np.sum((c - b) ** 2, 1)], axis=0)  # fmt: skip
+    kept = np.flatnonzero(area2 > DEGENERATE_RELATIVE_AREA * longest2)
+    tris = triangles[kept]
+    face = cross[kept] / area2[kept, None]
+    # topology over all triangles with three distinct vertices (a sliver is still a face)
+    ids_all = _vertex_ids(triangles)
+    proper = (ids_all[:, 0] != ids_all[:, 1]) & (ids_all[:, 0] != ids_all[:, 2])
+    proper &= ids_all[:, 1] != ids_all[:, 2]
+    nv = int(ids_all.max()) + 1
+    edge_keys_all = np.stack(
+        [np.minimum(ids_all[:, i], ids_all[:, j]) * nv + np.maximum(ids_all[:, i], ids_all[:, j])
+         for i, j in _EDGES], axis=1
+    )[proper]  # fmt: skip
+    unique_edges, edge_uses = np.unique(edge_keys_all, return_counts=True)
+    open_edges = int(np.count_nonzero(edge_uses != 2))
+    # pseudo-normals from the kept triangles: vertices weighted by the incident angle (B&A)
+    ids = ids_all[kept]
+    ta, tb, tc = tris[:, 0], tris[:, 1], tris[:, 2]
+    angles = (_angle(tb - ta, tc - ta), _angle(tc - tb, ta - tb), _angle(ta - tc, tb - tc))
+    vertex_sum = np.zeros((nv, 3))
+    for k in range(3):
+        for axis in range(3):
+            vertex_sum[:, axis] += np.bincount(ids[:, k], angles[k] * face[:, axis], nv)
+    edge_keys = np.stack(
+        [np.minimum(ids[:, i], ids[:, j]) * nv + np.maximum(ids[:, i], ids[:, j])
+         for i, j in _EDGES], axis=1
+    )  # fmt: skip
+    edge_row = np.searchsorted(unique_edges, edge_keys)
+    edge_sum = np.zeros((len(unique_edges), 3))
+    for k in range(3):
+        for axis in range(3):
+            edge_sum[:, axis] += np.bincount(edge_row[:, k], face[:, axis], len(unique_edges))
+    vertex_normal = _unit(vertex_sum[ids])
+    edge_normal = _unit(edge_sum[edge_row])
+    # orientation: a closed mesh oriented inwards has a negative signed volume
+    inward = bool(np.einsum("ij,ij->", ta, np.cross(tb, tc)) < 0.0)
+    if inward:
+        face, edge_normal, vertex_normal = -face, -edge_normal, -vertex_normal
+    # the tree
+    order = np.arange(len(tris), dtype=np.int64)
+    size = max(2 * len(tris) - 1, 1)
+    nodes = np.zeros((size, NODE_COLUMNS))
+    count = 0
+    if len(tris):
+        count = _build_kernel(tris, cross[kept], max(1, int(leaf_size)), order, nodes)
+    arrays = BVHArrays(
+        np.ascontiguousarray(tris[order]), kept[order].astype(np.int64),
+        np.ascontiguousarray(face[order]), np.ascontiguousarray(edge_normal[order]),
+        np.ascontiguousarray(vertex_normal[order]), nodes[:count].copy(),
+    )  # fmt: skip
+    for array in arrays:
+        array.setflags(write=False)
+    return MeshIndex(arrays, len(triangles) - len(kept), open_edges, inward)
+
+
+def check_index(index: MeshIndex, triangles: np.ndarray) -> bool:
+    """Whether ``index`` is consistent with ``triangles`` (T, 3, 3): the same triangles in its
+    order, array shapes that fit, and child and leaf rows inside the arrays."""
+    arrays = index.arrays
+    t, nodes = len(arrays.order), len(arrays.nodes)
+    shapes_ok = (
+        arrays.triangles.shape == (t, 3, 3) and arrays.face_normal.shape == (t, 3)
+        and arrays.edge_normal.shape == (t, 3, 3) and arrays.vertex_normal.shape == (t, 3, 3)
+        and arrays.nodes.shape == (nodes, NODE_COLUMNS) and t + index.degenerate == len(triangles)
+        and (nodes >= 1) == (t >= 1)
+    )  # fmt: skip
+    if not shapes_ok:
+        return False
+    if t == 0:
+        return True
+    if arrays.order.min() < 0 or arrays.order.max() >= len(triangles):
+        return False
+    first, count = arrays.nodes[:, NODE_FIRST], arrays.nodes[:, NODE_COUNT]
+    inner = count == 0
+    if np.any(first < 0) or np.any(first[inner] + 1 >= nodes) or np.any(first[inner] <= 0):
+        return False
+    if np.any(first[~inner] + count[~inner] > t) or count.sum() != t:
+        return False
+    return bool(np.array_equal(arrays.triangles, triangles[arrays.order]))
+
+
+def cache_path(mesh_path: str | Path) -> Path:
+    """Where the index of ``mesh_path`` is cached: ``<mesh file>.contiplan-bvh.npz``."""
+    mesh_path = Path(mesh_path)
+    return mesh_path.with_name(mesh_path.name + CACHE_SUFFIX)
+
+
+def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> MeshIndex | None:
+    """The index cached in ``path`` if it was written under ``key`` and fits ``triangles``
+    (T, 3, 3); ``None`` when there is none, it is unreadable, stale or inconsistent."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["key"]) != key:
+                return None
+            stored = {name: data[name] for name in BVHArrays._fields if name != "triangles"}
+            counts = data["counts"]
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+    if counts.shape != (3,) or np.any(stored["order"] < 0):
+        return None
+    order = stored["order"].astype(np.int64)
+    if order.ndim != 1 or (len(order) and order.max() >= len(triangles)):
+        return None
+    arrays = BVHArrays(np.ascontiguousarray(triangles[order]), **{**stored, "order": order})
+    index = MeshIndex(arrays, int(counts[0]), int(counts[1]), bool(counts[2]))
+    if not check_index(index, triangles):
+        return None
+    for array in arrays:
+        array.setflags(write=False)
+    return index
+
+
+def write_cached_index(path: str | Path, key: str, index: MeshIndex) -> bool:
+    """Write ``index`` to ``path`` under ``key``, atomically; ``False`` (and nothing written)
+    when the folder is not writable."""
+    from contiplan.errors import FileFormatError
+    from contiplan.io import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    stored = {name: getattr(index.arrays, name) for name in BVHArrays._fields}
+    del stored["triangles"]  # re-made from the mesh file and `order`
+    counts = np.array([index.degenerate, index.open_edges, int(index.inward)], np.int64)
+    np.savez(buffer, key=np.array(key), counts=counts, **stored)
+    try:
+        atomic_write_bytes(path, buffer.getvalue())
+    except FileFormatError:
+        return False
+    return True
