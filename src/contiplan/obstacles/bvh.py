@@ -17,8 +17,8 @@ inside when ``(p - closest) . pseudo_normal < 0``. This is exact for a closed, c
 oriented 2-manifold; the normals are flipped at build time if the mesh is oriented inwards.
 
 Degenerate triangles (area below ``DEGENERATE_RELATIVE_AREA`` times their longest edge squared)
-are left out of the index and counted. A mesh is closed when every edge (vertices merged by
-exact coordinates) is shared by exactly two of its triangles.
+are left out of the index and counted. The mesh is closed when every edge of the triangles kept
+(vertices merged by exact coordinates) is shared by exactly two of them.
 
 The index can be cached next to its mesh file (:func:`read_cached_index`,
 :func:`write_cached_index`), keyed by the SHA-256 of the file's bytes and the load options.
@@ -373,30 +373,24 @@ def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
     kept = np.flatnonzero(area2 > DEGENERATE_RELATIVE_AREA * longest2)
     tris = triangles[kept]
     face = cross[kept] / area2[kept, None]
-    # topology over all triangles with three distinct vertices (a sliver is still a face)
-    ids_all = _vertex_ids(triangles)
-    proper = (ids_all[:, 0] != ids_all[:, 1]) & (ids_all[:, 0] != ids_all[:, 2])
-    proper &= ids_all[:, 1] != ids_all[:, 2]
-    nv = int(ids_all.max()) + 1
-    edge_keys_all = np.stack(
-        [np.minimum(ids_all[:, i], ids_all[:, j]) * nv + np.maximum(ids_all[:, i], ids_all[:, j])
+    # topology of the kept triangles (the mesh the index answers for)
+    ids = _vertex_ids(tris) if len(tris) else np.zeros((0, 3), np.int64)
+    nv = int(ids.max()) + 1 if len(ids) else 1
+    edge_keys = np.stack(
+        [np.minimum(ids[:, i], ids[:, j]) * nv + np.maximum(ids[:, i], ids[:, j])
          for i, j in _EDGES], axis=1
-    )[proper]  # fmt: skip
-    unique_edges, edge_uses = np.unique(edge_keys_all, return_counts=True)
+    )  # fmt: skip
+    unique_edges, edge_row, edge_uses = np.unique(edge_keys, return_inverse=True,
+                                                  return_counts=True)  # fmt: skip
+    edge_row = edge_row.reshape(-1, 3)
     open_edges = int(np.count_nonzero(edge_uses != 2))
-    # pseudo-normals from the kept triangles: vertices weighted by the incident angle (B&A)
-    ids = ids_all[kept]
+    # pseudo-normals: vertices weighted by the incident angles, edges by their two faces (B&A)
     ta, tb, tc = tris[:, 0], tris[:, 1], tris[:, 2]
     angles = (_angle(tb - ta, tc - ta), _angle(tc - tb, ta - tb), _angle(ta - tc, tb - tc))
     vertex_sum = np.zeros((nv, 3))
     for k in range(3):
         for axis in range(3):
             vertex_sum[:, axis] += np.bincount(ids[:, k], angles[k] * face[:, axis], nv)
-    edge_keys = np.stack(
-        [np.minimum(ids[:, i], ids[:, j]) * nv + np.maximum(ids[:, i], ids[:, j])
-         for i, j in _EDGES], axis=1
-    )  # fmt: skip
-    edge_row = np.searchsorted(unique_edges, edge_keys)
     edge_sum = np.zeros((len(unique_edges), 3))
     for k in range(3):
         for axis in range(3):

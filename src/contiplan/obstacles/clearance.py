@@ -201,6 +201,28 @@ def body_clearance_kernel(config, segment_radii, samples_per_segment, primitives
     return smallest
 
 
+@njit(cache=True)
+def min_clearance_kernel(config, segment_radii, samples_per_segment, primitives, radii, bvh,
+                         meshes, cap, samples):  # fmt: skip
+    """``min(cap, smallest clearance)`` (mm) of the backbone samples of ``config``, exactly; each
+    sample is searched only for obstacles nearer than that minimum so far (a bounded query,
+    much cheaper on large meshes than :func:`body_clearance_kernel`'s full ones).
+
+    ``samples`` (n*m, 3) is scratch space for the backbone.
+    """
+    n = config.shape[0] // 3
+    m = samples_per_segment
+    backbone_kernel(config, m, samples)
+    normal = np.empty(3)
+    smallest = cap
+    for s in range(n * m):
+        r = segment_radii[s // m]
+        d, _ = point_distance_kernel(samples[s, 0], samples[s, 1], samples[s, 2], primitives,
+                                     radii, bvh, meshes, smallest + r, normal)  # fmt: skip
+        smallest = min(smallest, d - r)
+    return smallest
+
+
 def point_distances(scene: Scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Signed distances of points to the nearest obstacle surface.
 
@@ -242,10 +264,22 @@ def body_clearances(
 
 
 def body_clearance(
-    robot: Robot, config: np.ndarray, scene: Scene, samples_per_segment: int = CLEARANCE_SAMPLES
+    robot: Robot,
+    config: np.ndarray,
+    scene: Scene,
+    samples_per_segment: int = CLEARANCE_SAMPLES,
+    cap: float = np.inf,
 ) -> float:
-    """Smallest clearance (mm) of the robot body at ``config`` (3n,) to ``scene``."""
-    return float(body_clearances(robot, config, scene, samples_per_segment).min())
+    """Smallest clearance (mm) of the robot body at ``config`` (3n,) to ``scene``, or ``cap``
+    (mm) if that is smaller: a finite cap spares the search of obstacles farther than it."""
+    if samples_per_segment < 2:
+        raise ValueError("samples_per_segment must be at least 2")
+    config = np.ascontiguousarray(config, dtype=float)
+    samples = np.empty((robot.n * samples_per_segment, 3))
+    arrays = scene.arrays
+    smallest = min_clearance_kernel(config, robot.radius, samples_per_segment, *arrays, float(cap),
+                                    samples)  # fmt: skip
+    return float(smallest)
 
 
 def clearance_profile(
@@ -254,12 +288,11 @@ def clearance_profile(
     """Smallest body clearance of each configuration row of ``configs`` (k, 3n); shape (k,)."""
     configs = np.ascontiguousarray(configs, dtype=float).reshape(-1, 3 * robot.n)
     samples = np.empty((robot.n * samples_per_segment, 3))
-    scratch = np.empty(robot.n * samples_per_segment)
     radii = robot.radius
     arrays = scene.arrays
     return np.array(
         [
-            body_clearance_kernel(c, radii, samples_per_segment, *arrays, samples, scratch)
+            min_clearance_kernel(c, radii, samples_per_segment, *arrays, np.inf, samples)
             for c in configs
         ]
     )

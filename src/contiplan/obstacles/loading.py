@@ -23,12 +23,19 @@ A scene file::
     file = "rock.stl"                        # relative to the scene file; STL, OBJ, PLY, ...
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
+    solid = true                             # optional: true requires a closed mesh
 
-Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it.
+Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it. A mesh
+is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes an open mesh an
+error, ``solid = false`` makes a closed one a shell. Its spatial index
+(:mod:`contiplan.obstacles.bvh`) is cached next to the file as ``<file>.contiplan-bvh.npz``,
+keyed by the SHA-256 of the file's bytes, ``scale`` and ``translate``; a cache that does not
+match is rebuilt (and rewritten), one that cannot be written is skipped.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from pathlib import Path
@@ -36,13 +43,22 @@ from pathlib import Path
 import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError, SceneError
+from contiplan.obstacles.bvh import (
+    INDEX_VERSION,
+    LEAF_SIZE,
+    MeshIndex,
+    build_index,
+    cache_path,
+    read_cached_index,
+    write_cached_index,
+)
 from contiplan.obstacles.scene import Box, Capsule, Mesh, Obstacle, Scene, Sphere, check_point
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
     "capsule": {"a", "b", "radius", "name"},
     "box": {"center", "size", "name"},
-    "mesh": {"file", "scale", "translate", "name"},
+    "mesh": {"file", "scale", "translate", "name", "solid"},
 }
 _TOP_KEYS = {"safe_distance", "name"}
 _REQUIRED: dict[str, set[str]] = {
@@ -58,21 +74,27 @@ def load_mesh(
     scale: float = 1.0,
     translate: object = (0.0, 0.0, 0.0),
     name: str | None = None,
+    solid: bool | None = None,
+    cache: bool = True,
 ) -> Mesh:
-    """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh.
+    """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh, and index it.
 
     Args:
         path: The mesh file.
         scale: Factor applied to the vertices first (e.g. 1000 for a file in metres).
         translate: Offset (3,) added after scaling, mm.
         name: Label; default the file name.
+        solid: ``True``: the mesh must be closed (a solid); ``False``: a thin shell; ``None``:
+            a solid when closed.
+        cache: Read and write the index cache next to the file (see the module docstring).
 
     Returns:
-        A :class:`Mesh`, solid when the file's mesh is closed (watertight).
+        A :class:`Mesh` with its index.
 
     Raises:
         ContiplanError: trimesh is missing (``pip install 'contiplan[mesh]'``).
         FileFormatError: The file is missing, unreadable or has no triangles.
+        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``.
     """
     try:
         import trimesh
@@ -84,21 +106,48 @@ def load_mesh(
     label = name or path.name
     if not path.is_file():
         raise FileFormatError(f"cannot read mesh file {path}: no such file")
+    scale_value = float(scale)
+    if not math.isfinite(scale_value) or scale_value <= 0:
+        raise SceneError(f"mesh {label}: scale must be a positive finite number, got {scale!r}")
+    offset = check_point(translate, f"mesh {label}: translate")
     try:
+        content = path.read_bytes()
         loaded = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # trimesh raises many kinds of errors for bad files
         raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
         raise FileFormatError(f"mesh file {path} has no triangles")
-    scale_value = float(scale)
-    if not math.isfinite(scale_value) or scale_value <= 0:
-        raise SceneError(f"mesh {label}: scale must be a positive finite number, got {scale!r}")
-    offset = check_point(translate, f"mesh {label}: translate")
     triangles = np.asarray(loaded.triangles, dtype=float) * scale_value + offset
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
-    return Mesh(triangles, solid=bool(loaded.is_watertight), name=label)
+    index = _cached_index(path, content, scale_value, offset, triangles, cache)
+    if solid and not index.closed:
+        raise SceneError(
+            f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
+            "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
+        )
+    return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
+                index=index)  # fmt: skip
+
+
+def _cached_index(
+    path: Path, content: bytes, scale: float, offset: np.ndarray, triangles: np.ndarray,
+    cache: bool,
+) -> MeshIndex:  # fmt: skip
+    """The mesh's index from its cache when that was made for these bytes and options, else
+    built (and cached when the folder is writable)."""
+    key = (
+        f"sha256={hashlib.sha256(content).hexdigest()} scale={scale!r} "
+        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
+    )
+    where = cache_path(path)
+    index = read_cached_index(where, key, triangles) if cache else None
+    if index is None:
+        index = build_index(triangles)
+        if cache:
+            write_cached_index(where, key, index)
+    return index
 
 
 def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene") -> Scene:
@@ -147,12 +196,16 @@ def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene")
                     obstacles.append(Box(table["center"], table["size"], label))
                 else:
                     mesh_path = Path(base_dir) / str(table["file"])
+                    solid = table.get("solid")
+                    if solid is not None and not isinstance(solid, bool):
+                        raise SceneError(f"solid must be true or false, got {solid!r}")
                     obstacles.append(
                         load_mesh(
                             mesh_path,
                             table.get("scale", 1.0),
                             table.get("translate", (0.0, 0.0, 0.0)),
                             table.get("name"),
+                            solid,
                         )
                     )
             except SceneError as exc:

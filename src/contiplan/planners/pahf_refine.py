@@ -378,5 +378,6 @@ class PAHFRefine(PAHF):
         if np.array_equal(config, warm_config):
             return True
         scene = self.scene
-        needed = min(scene.safe_distance, body_clearance(self.robot, warm_config, scene))
-        return body_clearance(self.robot, config, scene) >= needed
+        # capped: obstacles farther than the clearance needed are not searched
+        needed = body_clearance(self.robot, warm_config, scene, cap=scene.safe_distance)
+        return body_clearance(self.robot, config, scene, cap=needed) >= needed

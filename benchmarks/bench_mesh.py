@@ -1,0 +1,199 @@
+"""Clearance against large meshes: step times against the triangle count, load times, memory.
+
+sim3 tracks Path3 (step 2 mm) past a ball of radius 15 mm placed where plain PAHF's body
+bulges out of the track at the last step, 2 mm from the body (``safe_distance`` 5 mm, so the
+posture adjustment works on every run). The ball is given once as a sphere primitive and then
+as closed icosphere meshes (320 to 1,310,720 triangles, subdivisions 2 to 8) written to STL
+files and loaded through a scene file: first without a cache (the index is built and cached
+next to the file), then again from the cache. For each scene, in this one run: PAHF with the
+posture adjustment and pahf-refine, median and p99 single-step times over ``--repeats`` runs,
+reported also as ratios to the primitive's; the index's memory against the mesh's own
+triangle array.
+
+Goals (issue 17) at 1.3 M triangles: PAHF + adjustment median <= 50 us and p99 <= 300 us,
+pahf-refine median <= 150 us, load <= 30 s first and <= 3 s from the cache, index memory
+<= 10x the mesh's arrays. Writes ``docs/img/mesh_step_time.png``.
+
+    .venv/bin/python benchmarks/bench_mesh.py [--max-subdivisions 8] [--repeats 5] [--dir D]
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import tempfile
+import time
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from contiplan.experiments.tables import markdown_table
+from contiplan.io import atomic_write_bytes
+from contiplan.kinematics.pcc import backbone_points
+from contiplan.kinematics.robot import load_robot
+from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
+from contiplan.obstacles import Scene, Sphere, load_scene
+from contiplan.obstacles.bvh import cache_path
+from contiplan.obstacles.generate import nearest_on_polyline
+from contiplan.paths.path import Path
+from contiplan.planners.pahf import PAHF
+from contiplan.planners.pahf_refine import PAHFRefine
+from contiplan.scenarios import SIM3_PATHS
+
+BALL_RADIUS_MM = 15.0
+GAP_MM = 2.0
+SAFE_MM = 5.0
+STEP_MM = 2.0
+GOALS = {"pahf_median_us": 50.0, "pahf_p99_us": 300.0, "refine_median_us": 150.0,
+         "load_first_s": 30.0, "load_cached_s": 3.0, "memory_ratio": 10.0}  # fmt: skip
+FIGURE = FilePath(__file__).resolve().parent.parent / "docs" / "img" / "mesh_step_time.png"
+
+
+def place_ball(robot, path: Path) -> np.ndarray:
+    """Centre of the ball: on the far side of the plain body's sample farthest from the track."""
+    plain = PAHF(robot).track(path)
+    samples = backbone_points(plain.configs[-1], SAMPLES_PER_SEGMENT)
+    track, start = reference_track(plain.configs[0], path.points)
+    away = samples - nearest_on_polyline(samples, track[: start + len(path)])
+    s = int(np.argmax(np.linalg.norm(away, axis=1)))
+    direction = away[s] / np.linalg.norm(away[s])
+    return samples[s] + direction * (float(robot.radius.max()) + GAP_MM + BALL_RADIUS_MM)
+
+
+def write_mesh_scene(folder: FilePath, subdivisions: int, centre: np.ndarray) -> FilePath:
+    """An icosphere STL (inscribed in the ball) and a scene file naming it."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=BALL_RADIUS_MM)
+    stl = folder / f"ball{subdivisions}.stl"
+    sphere.export(stl)
+    cache_path(stl).unlink(missing_ok=True)
+    scene = folder / f"ball{subdivisions}.toml"
+    scene.write_text(
+        f'safe_distance = {SAFE_MM}\nname = "ball{subdivisions}"\n[[mesh]]\n'
+        f'file = "{stl.name}"\nsolid = true\ntranslate = {[float(v) for v in centre]}\n',
+        encoding="utf-8",
+    )
+    return scene
+
+
+def step_times(planner_type, robot, path: Path, scene: Scene, repeats: int) -> np.ndarray:
+    """Single-step times (us) of ``repeats`` runs after one warm-up run, pooled."""
+    planner = planner_type(robot, scene=scene)
+    planner.track(path)  # compile and warm
+    times = [planner.track(path).step_time_s for _ in range(repeats)]
+    return np.concatenate(times) * 1e6
+
+
+def measure(robot, path: Path, scene: Scene, repeats: int) -> dict[str, float]:
+    pahf = step_times(PAHF, robot, path, scene, repeats)
+    refine = step_times(PAHFRefine, robot, path, scene, repeats)
+    result = PAHF(robot, scene=scene).track(path, scene=scene)
+    return {
+        "pahf_median_us": float(np.median(pahf)),
+        "pahf_p99_us": float(np.percentile(pahf, 99)),
+        "refine_median_us": float(np.median(refine)),
+        "refine_p99_us": float(np.percentile(refine, 99)),
+        "min_clearance_mm": float(result.extra["min_clearance_mm"]),
+        "adjusted_steps": int(result.extra["adjusted_steps"]),
+    }
+
+
+def write_figure(rows: list[dict], primitive: dict[str, float], out: FilePath) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    triangles = [r["triangles"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for key, label, colour in (("pahf_median_us", "PAHF + adjustment, median", "C0"),
+                               ("pahf_p99_us", "PAHF + adjustment, p99", "C0"),
+                               ("refine_median_us", "pahf-refine, median", "C1")):  # fmt: skip
+        style = "--" if "p99" in key else "-"
+        ax.plot(triangles, [r[key] for r in rows], style, marker="o", color=colour, label=label)
+        ax.axhline(primitive[key], color=colour, lw=0.8, ls=":", alpha=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("triangles in the mesh")
+    ax.set_ylabel("single-step time (us)")
+    ax.set_title("sim3, Path3, closed icosphere near the body\n"
+                 "(dotted: the same ball as a sphere primitive, same run)", fontsize=9)  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120)
+    plt.close(fig)
+    atomic_write_bytes(out, buffer.getvalue())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-subdivisions", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--dir", type=FilePath, default=None, help="folder for the meshes")
+    parser.add_argument("--figure", type=FilePath, default=FIGURE)
+    args = parser.parse_args(argv)
+    robot = load_robot("sim3")
+    path = Path.from_pcc(robot, SIM3_PATHS["Path3"], STEP_MM)
+    centre = place_ball(robot, path)
+    started = time.perf_counter()
+    primitive = measure(
+        robot, path, Scene((Sphere(centre, BALL_RADIUS_MM),), SAFE_MM), args.repeats
+    )
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as temporary:
+        folder = args.dir or FilePath(temporary)
+        folder.mkdir(parents=True, exist_ok=True)
+        for subdivisions in range(2, args.max_subdivisions + 1):
+            scene_file = write_mesh_scene(folder, subdivisions, centre)
+            tic = time.perf_counter()
+            load_scene(scene_file)
+            first = time.perf_counter() - tic
+            tic = time.perf_counter()
+            scene = load_scene(scene_file)
+            cached = time.perf_counter() - tic
+            mesh = scene.obstacles[0]
+            row = {"triangles": len(mesh.triangles), "load_first_s": first,
+                   "load_cached_s": cached,
+                   "memory_ratio": mesh.index.nbytes / mesh.triangles.nbytes}  # fmt: skip
+            row.update(measure(robot, path, scene, args.repeats))
+            rows.append(row)
+            print(f"{row['triangles']:>9} triangles: PAHF {row['pahf_median_us']:.0f} us, "
+                  f"refine {row['refine_median_us']:.0f} us", file=sys.stderr)  # fmt: skip
+    table = [{"triangles": "sphere primitive", "load first (s)": "-", "load cached (s)": "-",
+              "index memory": "-", "PAHF median / primitive's": "1.00x",
+              "PAHF median (us)": f"{primitive['pahf_median_us']:.1f}",
+              "PAHF p99 (us)": f"{primitive['pahf_p99_us']:.0f}",
+              "refine median (us)": f"{primitive['refine_median_us']:.1f}",
+              "refine p99 (us)": f"{primitive['refine_p99_us']:.0f}",
+              "adjusted steps": primitive["adjusted_steps"],
+              "min clearance (mm)": f"{primitive['min_clearance_mm']:.3f}"}]  # fmt: skip
+    for r in rows:
+        table.append({"triangles": f"{r['triangles']:,}",
+                      "load first (s)": f"{r['load_first_s']:.2f}",
+                      "load cached (s)": f"{r['load_cached_s']:.2f}",
+                      "index memory": f"{r['memory_ratio']:.1f}x",
+                      "PAHF median / primitive's":
+                          f"{r['pahf_median_us'] / primitive['pahf_median_us']:.2f}x",
+                      "PAHF median (us)": f"{r['pahf_median_us']:.1f}",
+                      "PAHF p99 (us)": f"{r['pahf_p99_us']:.0f}",
+                      "refine median (us)": f"{r['refine_median_us']:.1f}",
+                      "refine p99 (us)": f"{r['refine_p99_us']:.0f}",
+                      "adjusted steps": r["adjusted_steps"],
+                      "min clearance (mm)": f"{r['min_clearance_mm']:.3f}"})  # fmt: skip
+    print(markdown_table(table))
+    largest = rows[-1]
+    print(f"\nGoals at {largest['triangles']:,} triangles:")
+    for key, goal in GOALS.items():
+        verdict = "met" if largest[key] <= goal else "MISSED"
+        print(f"- {key}: {largest[key]:.3g} (goal <= {goal:g}) {verdict}")
+    write_figure(rows, primitive, args.figure)
+    print(f"\nFigure: {args.figure}; {time.perf_counter() - started:.0f} s in all.")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
