@@ -26,6 +26,7 @@ The index can be cached next to its mesh file (:func:`read_cached_index`,
 
 from __future__ import annotations
 
+import hashlib
 import io
 import zipfile
 from pathlib import Path
@@ -418,9 +419,10 @@ def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
     return MeshIndex(arrays, len(triangles) - len(kept), open_edges, inward)
 
 
-def check_index(index: MeshIndex, triangles: np.ndarray) -> bool:
-    """Whether ``index`` is consistent with ``triangles`` (T, 3, 3): the same triangles in its
-    order, array shapes that fit, and child and leaf rows inside the arrays."""
+def check_index(index: MeshIndex, triangles: np.ndarray, same_triangles: bool = True) -> bool:
+    """Whether ``index`` is consistent with ``triangles`` (T, 3, 3): array shapes that fit,
+    child and leaf rows inside the arrays, and (``same_triangles``) the same triangles in its
+    order."""
     arrays = index.arrays
     t, nodes = len(arrays.order), len(arrays.nodes)
     shapes_ok = (
@@ -441,7 +443,17 @@ def check_index(index: MeshIndex, triangles: np.ndarray) -> bool:
         return False
     if np.any(first[~inner] + count[~inner] > t) or count.sum() != t:
         return False
-    return bool(np.array_equal(arrays.triangles, triangles[arrays.order]))
+    return not same_triangles or bool(np.array_equal(arrays.triangles, triangles[arrays.order]))
+
+
+def _digest(index: MeshIndex) -> str:
+    """SHA-256 of the index's arrays, its triangles included: a cache whose arrays were not made
+    from these very triangles does not match."""
+    digest = hashlib.sha256()
+    for array in index.arrays:
+        digest.update(memoryview(np.ascontiguousarray(array)).cast("B"))
+    digest.update(np.array([index.degenerate, index.open_edges, int(index.inward)]).tobytes())
+    return digest.hexdigest()
 
 
 def cache_path(mesh_path: str | Path) -> Path:
@@ -451,14 +463,15 @@ def cache_path(mesh_path: str | Path) -> Path:
 
 
 def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> MeshIndex | None:
-    """The index cached in ``path`` if it was written under ``key`` and fits ``triangles``
-    (T, 3, 3); ``None`` when there is none, it is unreadable, stale or inconsistent."""
+    """The index cached in ``path`` if it was written under ``key`` and made from ``triangles``
+    (T, 3, 3) (its digest covers the triangles in leaf order and every array); ``None`` when
+    there is none, it is unreadable, stale or inconsistent."""
     try:
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
             stored = {name: data[name] for name in BVHArrays._fields if name != "triangles"}
-            counts = data["counts"]
+            counts, digest = data["counts"], data["digest"]
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
     if counts.shape != (3,) or np.any(stored["order"] < 0):
@@ -468,7 +481,8 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
         return None
     arrays = BVHArrays(np.ascontiguousarray(triangles[order]), **{**stored, "order": order})
     index = MeshIndex(arrays, int(counts[0]), int(counts[1]), bool(counts[2]))
-    if not check_index(index, triangles):
+    # its triangles were just taken from the mesh: the digest compares them with the build's
+    if not check_index(index, triangles, same_triangles=False) or _digest(index) != str(digest):
         return None
     for array in arrays:
         array.setflags(write=False)
@@ -485,7 +499,7 @@ def write_cached_index(path: str | Path, key: str, index: MeshIndex) -> bool:
     stored = {name: getattr(index.arrays, name) for name in BVHArrays._fields}
     del stored["triangles"]  # re-made from the mesh file and `order`
     counts = np.array([index.degenerate, index.open_edges, int(index.inward)], np.int64)
-    np.savez(buffer, key=np.array(key), counts=counts, **stored)
+    np.savez(buffer, key=np.array(key), digest=np.array(_digest(index)), counts=counts, **stored)
     try:
         atomic_write_bytes(path, buffer.getvalue())
     except FileFormatError:

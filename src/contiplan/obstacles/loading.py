@@ -112,13 +112,16 @@ def load_mesh(
     offset = check_point(translate, f"mesh {label}: translate")
     try:
         content = path.read_bytes()
-        loaded = trimesh.load(str(path), force="mesh")
+        # unprocessed: the index merges vertices itself, and trimesh's merge is slow
+        loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds of errors for bad files
         raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
         raise FileFormatError(f"mesh file {path} has no triangles")
-    triangles = np.asarray(loaded.triangles, dtype=float) * scale_value + offset
+    # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
+    vertices = np.asarray(loaded.vertices, dtype=float) * scale_value + offset
+    triangles = vertices[np.asarray(faces)]
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
     index = _cached_index(path, content, scale_value, offset, triangles, cache)
