@@ -60,12 +60,13 @@ class BVHArrays(NamedTuple):
 
     Attributes:
         triangles: Triangles in leaf order, degenerate ones left out, shape (t, 3, 3), mm.
-        order: Row of each in the mesh's own triangle array, shape (t,).
+        order: Row of each in the mesh's own triangle array, shape (t,), int32.
         face_normal: Outward unit normal of each triangle, shape (t, 3).
         edge_normal: Angle-weighted pseudo-normal of each triangle's edges ab, ac, bc,
             shape (t, 3, 3) (unit).
         vertex_normal: Angle-weighted pseudo-normal of each triangle's vertices a, b, c,
-            shape (t, 3, 3) (unit).
+            shape (t, 3, 3) (unit). The normals are float32: they only tell the side (and
+            the distances are computed from the float64 triangles).
         nodes: One row of :data:`NODE_COLUMNS` numbers per node (node 0 is the root), so that
             a node is read from one place: its axis-aligned box (min (3), max (3), mm); an
             oriented box that holds its triangles, for each of three orthonormal axes (the
@@ -112,8 +113,9 @@ class MeshIndex(NamedTuple):
 def empty_arrays() -> BVHArrays:
     """A tree with no triangles and no nodes (same dtypes and ranks as a built one)."""
     return BVHArrays(
-        np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)),
-        np.zeros((0, 3, 3)), np.zeros((0, NODE_COLUMNS)),
+        np.zeros((0, 3, 3)), np.zeros(0, np.int32), np.zeros((0, 3), np.float32),
+        np.zeros((0, 3, 3), np.float32), np.zeros((0, 3, 3), np.float32),
+        np.zeros((0, NODE_COLUMNS)),
     )  # fmt: skip
 
 
@@ -410,9 +412,9 @@ def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
     if len(tris):
         count = _build_kernel(tris, cross[kept], max(1, int(leaf_size)), order, nodes)
     arrays = BVHArrays(
-        np.ascontiguousarray(tris[order]), kept[order].astype(np.int64),
-        np.ascontiguousarray(face[order]), np.ascontiguousarray(edge_normal[order]),
-        np.ascontiguousarray(vertex_normal[order]), nodes[:count].copy(),
+        np.ascontiguousarray(tris[order]), kept[order].astype(np.int32),
+        face[order].astype(np.float32), edge_normal[order].astype(np.float32),
+        vertex_normal[order].astype(np.float32), nodes[:count].copy(),
     )  # fmt: skip
     for array in arrays:
         array.setflags(write=False)
@@ -474,9 +476,10 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
             counts, digest = data["counts"], data["digest"]
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
-    if counts.shape != (3,) or np.any(stored["order"] < 0):
+    dtypes = (np.int32, np.float32, np.float32, np.float32, np.float64)
+    if counts.shape != (3,) or any(a.dtype != d for a, d in zip(stored.values(), dtypes)):
         return None
-    order = stored["order"].astype(np.int64)
+    order = stored["order"]
     if order.ndim != 1 or (len(order) and order.max() >= len(triangles)):
         return None
     arrays = BVHArrays(np.ascontiguousarray(triangles[order]), **{**stored, "order": order})
