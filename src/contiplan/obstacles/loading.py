@@ -112,16 +112,23 @@ def load_mesh(
     offset = check_point(translate, f"mesh {label}: translate")
     try:
         content = path.read_bytes()
-        # unprocessed: the index merges vertices itself, and trimesh's merge is slow
-        loaded = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds of errors for bad files
-        raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
-    faces = getattr(loaded, "faces", None)
-    if faces is None or len(faces) == 0:
+    except OSError as exc:
+        raise FileFormatError(f"cannot read mesh file {path}: {exc.strerror or exc}") from None
+    triangles = _binary_stl(content)
+    if triangles is None:
+        try:
+            # unprocessed: the index merges vertices itself, and trimesh's merge is slow
+            loaded = trimesh.load(str(path), force="mesh", process=False)
+        except Exception as exc:  # trimesh raises many kinds of errors for bad files
+            raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
+        faces = getattr(loaded, "faces", None)
+        if faces is None or len(faces) == 0:
+            raise FileFormatError(f"mesh file {path} has no triangles")
+        # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
+        triangles = np.asarray(loaded.vertices, dtype=float)[np.asarray(faces)]
+    elif len(triangles) == 0:
         raise FileFormatError(f"mesh file {path} has no triangles")
-    # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
-    vertices = np.asarray(loaded.vertices, dtype=float) * scale_value + offset
-    triangles = vertices[np.asarray(faces)]
+    triangles = triangles * scale_value + offset
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
     index = _cached_index(path, content, scale_value, offset, triangles, cache)
@@ -132,6 +139,21 @@ def load_mesh(
         )
     return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
                 index=index)  # fmt: skip
+
+
+_STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
+
+
+def _binary_stl(content: bytes) -> np.ndarray | None:
+    """Triangles (t, 3, 3) of a binary STL file's bytes, read directly (what trimesh reads,
+    without its overhead); ``None`` when the bytes are not binary STL."""
+    if len(content) < 84:
+        return None
+    count = int(np.frombuffer(content, "<u4", 1, 80)[0])
+    if len(content) != 84 + _STL_RECORD.itemsize * count:
+        return None
+    records = np.frombuffer(content, _STL_RECORD, count, 84)
+    return records["vertices"].astype(float)
 
 
 def _cached_index(
