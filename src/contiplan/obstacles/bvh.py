@@ -477,7 +477,9 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
     dtypes = (np.int32, np.float32, np.float32, np.float32, np.float64)
-    if counts.shape != (3,) or any(a.dtype != d for a, d in zip(stored.values(), dtypes)):
+    if counts.shape != (3,) or any(
+        a.dtype != d for a, d in zip(stored.values(), dtypes, strict=True)
+    ):
         return None
     order = stored["order"]
     if order.ndim != 1 or (len(order) and order.max() >= len(triangles)):
