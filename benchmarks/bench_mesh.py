@@ -7,8 +7,9 @@ as closed icosphere meshes (320 to 1,310,720 triangles, subdivisions 2 to 8) wri
 files and loaded through a scene file: first without a cache (the index is built and cached
 next to the file), then again from the cache. For each scene, in this one run: PAHF with the
 posture adjustment and pahf-refine, median and p99 single-step times over ``--repeats`` runs,
-reported also as ratios to the primitive's; the index's memory against the mesh's own
-triangle array.
+reported also as ratios to the primitive's, and the p99 over steps of each step's best time
+over the repeats (the shared machine preempts single steps by milliseconds; a preempted step is
+rarely slow in every repeat); the index's memory against the mesh's own triangle array.
 
 Goals (issue 17) at 1.3 M triangles: PAHF + adjustment median <= 50 us and p99 <= 300 us,
 pahf-refine median <= 150 us, load <= 30 s first and <= 3 s from the cache, index memory
@@ -79,20 +80,22 @@ def write_mesh_scene(folder: FilePath, subdivisions: int, centre: np.ndarray) ->
 
 
 def step_times(planner_type, robot, path: Path, scene: Scene, repeats: int) -> np.ndarray:
-    """Single-step times (us) of ``repeats`` runs after one warm-up run, pooled."""
+    """Single-step times (us) of ``repeats`` runs after one warm-up run, shape (repeats, k)."""
     planner = planner_type(robot, scene=scene)
     planner.track(path)  # compile and warm
-    times = [planner.track(path).step_time_s for _ in range(repeats)]
-    return np.concatenate(times) * 1e6
+    return np.array([planner.track(path).step_time_s for _ in range(repeats)]) * 1e6
 
 
 def measure(robot, path: Path, scene: Scene, repeats: int) -> dict[str, float]:
     pahf = step_times(PAHF, robot, path, scene, repeats)
     refine = step_times(PAHFRefine, robot, path, scene, repeats)
     result = PAHF(robot, scene=scene).track(path, scene=scene)
+    # the best of the repeats for each step: a step the shared machine preempted in one run
+    # is not slow in all of them
     return {
         "pahf_median_us": float(np.median(pahf)),
         "pahf_p99_us": float(np.percentile(pahf, 99)),
+        "pahf_best_p99_us": float(np.percentile(pahf.min(axis=0), 99)),
         "refine_median_us": float(np.median(refine)),
         "refine_p99_us": float(np.percentile(refine, 99)),
         "min_clearance_mm": float(result.extra["min_clearance_mm"]),
@@ -110,8 +113,10 @@ def write_figure(rows: list[dict], primitive: dict[str, float], out: FilePath) -
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for key, label, colour in (("pahf_median_us", "PAHF + adjustment, median", "C0"),
                                ("pahf_p99_us", "PAHF + adjustment, p99", "C0"),
+                               ("pahf_best_p99_us", "PAHF + adjustment, p99 of per-step best",
+                                "C2"),
                                ("refine_median_us", "pahf-refine, median", "C1")):  # fmt: skip
-        style = "--" if "p99" in key else "-"
+        style = "-." if "best" in key else "--" if "p99" in key else "-"
         ax.plot(triangles, [r[key] for r in rows], style, marker="o", color=colour, label=label)
         ax.axhline(primitive[key], color=colour, lw=0.8, ls=":", alpha=0.8)
     ax.set_xscale("log")
@@ -167,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
               "index memory": "-", "PAHF median / primitive's": "1.00x",
               "PAHF median (us)": f"{primitive['pahf_median_us']:.1f}",
               "PAHF p99 (us)": f"{primitive['pahf_p99_us']:.0f}",
+              "PAHF p99 best of repeats (us)": f"{primitive['pahf_best_p99_us']:.0f}",
               "refine median (us)": f"{primitive['refine_median_us']:.1f}",
               "refine p99 (us)": f"{primitive['refine_p99_us']:.0f}",
               "adjusted steps": primitive["adjusted_steps"],
@@ -180,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                           f"{r['pahf_median_us'] / primitive['pahf_median_us']:.2f}x",
                       "PAHF median (us)": f"{r['pahf_median_us']:.1f}",
                       "PAHF p99 (us)": f"{r['pahf_p99_us']:.0f}",
+                      "PAHF p99 best of repeats (us)": f"{r['pahf_best_p99_us']:.0f}",
                       "refine median (us)": f"{r['refine_median_us']:.1f}",
                       "refine p99 (us)": f"{r['refine_p99_us']:.0f}",
                       "adjusted steps": r["adjusted_steps"],
