@@ -191,6 +191,7 @@ def test_scanned_style_mesh_end_to_end(tmp_path):
     mesh = scene.obstacles[0]
     assert mesh.solid and mesh.index.closed
     assert mesh.index.degenerate == len(mesh.triangles) - kept >= 40
+    assert scene.to_dict()["mesh"][0]["degenerate"] == mesh.index.degenerate
     out = tmp_path / "result.json"
     status = main(["track", "--robot", "sim3", "--path", PATH3,
                    "--planner", "pahf", "--obstacles", str(tmp_path / "scene.toml"),

@@ -64,7 +64,7 @@ def test_packed_arrays_follow_file_order():
     assert bvh.triangles.shape == (1, 3, 3) and bvh.nodes[:, [NODE_FIRST, NODE_COUNT]].tolist() == [
         [0, 1]
     ]
-    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0, 0, 0])
+    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0, 0, 0, 0])
 
 
 def test_describe_and_to_dict():

@@ -8,14 +8,23 @@ from contiplan.obstacles.clearance import (
     clearance_profile,
     point_distances,
 )
-from contiplan.obstacles.loading import load_mesh, load_scene, scene_from_dict, shipped_scene_names
-from contiplan.obstacles.scene import Box, Capsule, Mesh, Scene, Sphere
+from contiplan.obstacles.loading import (
+    load_mesh,
+    load_points,
+    load_scene,
+    load_voxels,
+    scene_from_dict,
+    shipped_scene_names,
+    voxel_cloud,
+)
+from contiplan.obstacles.scene import Box, Capsule, Mesh, PointCloud, Scene, Sphere
 
 __all__ = [
     "CLEARANCE_SAMPLES",
     "Box",
     "Capsule",
     "Mesh",
+    "PointCloud",
     "PostureAdjuster",
     "Scene",
     "Sphere",
@@ -24,8 +33,11 @@ __all__ = [
     "check_start_clearance",
     "clearance_profile",
     "load_mesh",
+    "load_points",
     "load_scene",
+    "load_voxels",
     "point_distances",
     "scene_from_dict",
     "shipped_scene_names",
+    "voxel_cloud",
 ]

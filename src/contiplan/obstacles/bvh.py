@@ -421,6 +421,29 @@ def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
     return MeshIndex(arrays, len(triangles) - len(kept), open_edges, inward)
 
 
+def build_point_index(points: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
+    """Build the index of a point cloud: each point a triangle with three equal vertices (its
+    closest point is the point itself), no normals (a cloud is never signed by them).
+
+    Args:
+        points: The points, shape (p, 3), mm.
+        leaf_size: Most points a leaf (>= 1).
+    """
+    tris = np.ascontiguousarray(np.repeat(np.asarray(points, dtype=float)[:, None], 3, axis=1))
+    order = np.arange(len(tris), dtype=np.int64)
+    nodes = np.zeros((max(2 * len(tris) - 1, 1), NODE_COLUMNS))
+    count = 0
+    if len(tris):
+        count = _build_kernel(tris, np.zeros((len(tris), 3)), max(1, int(leaf_size)), order,
+                              nodes)  # fmt: skip
+    none = np.zeros((len(tris), 3, 3), np.float32)
+    arrays = BVHArrays(np.ascontiguousarray(tris[order]), order.astype(np.int32),
+                       none[:, 0].copy(), none, none.copy(), nodes[:count].copy())  # fmt: skip
+    for array in arrays:
+        array.setflags(write=False)
+    return MeshIndex(arrays, 0, 0, False)
+
+
 def check_index(index: MeshIndex, triangles: np.ndarray, same_triangles: bool = True) -> bool:
     """Whether ``index`` is consistent with ``triangles`` (T, 3, 3): array shapes that fit,
     child and leaf rows inside the arrays, and (``same_triangles``) the same triangles in its

@@ -111,8 +111,9 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
     """Signed distance of ``p`` to one packed mesh, or ``bound`` if it cannot be smaller.
 
     ``bvh`` holds the scene's mesh index (:class:`contiplan.obstacles.bvh.BVHArrays`),
-    ``mesh`` is a mesh row (12,); ``normal`` gets the outward unit normal when the distance is
-    below ``bound``.
+    ``mesh`` is a mesh row (13,) (a point cloud's row has its balls' radius last, subtracted
+    from the distance to the nearest point); ``normal`` gets the outward unit normal when the
+    distance is below ``bound``.
     """
     ox = max(mesh[4] - px, 0.0, px - mesh[7])
     oy = max(mesh[5] - py, 0.0, py - mesh[8])
@@ -122,9 +123,10 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
     inside_box = box_distance == 0.0
     # Outside the box the distance is at least the box distance; inside a solid it may be
     # negative, so a solid mesh is searched without a bound when the point is inside its box.
-    if box_distance >= bound and not (solid and inside_box):
+    radius = mesh[12]
+    if box_distance - radius >= bound and not (solid and inside_box):
         return bound
-    limit = np.inf if (solid and inside_box) else bound * bound
+    limit = np.inf if (solid and inside_box) else (bound + radius) ** 2
     d2, t, feature, bx, by, bz = closest_triangle_kernel(px, py, pz, bvh, int(mesh[10]), limit)
     if t < 0:
         return bound
@@ -139,10 +141,10 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
         if inside:
             _set(normal, bx - px, by - py, bz - pz)
             return -distance
-    if distance >= bound:
+    if distance - radius >= bound:
         return bound
     _set(normal, px - bx, py - by, pz - bz)
-    return distance
+    return distance - radius
 
 
 @njit(cache=True)

@@ -1,4 +1,5 @@
-"""Reading scenes from TOML files and triangle meshes from STL/OBJ files (SPEC 8).
+"""Reading scenes from TOML files, triangle meshes (STL/OBJ/PLY...), point clouds (PLY/XYZ) and
+occupancy grids (NumPy) (SPEC 8).
 
 A scene file::
 
@@ -24,6 +25,17 @@ A scene file::
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
     solid = true                             # optional: true requires a closed mesh
+
+    [[points]]                               # a point cloud: the union of balls
+    file = "scan.xyz"                        # PLY (vertices), or text: x y z per line
+    radius = 1.0                             # mm, required
+    scale = 1.0                              # optional, applied first
+    translate = [0.0, 0.0, 0.0]              # optional, mm
+
+    [[voxels]]                               # an occupancy grid (.npy, 3-D, nonzero = occupied)
+    file = "occupancy.npy"
+    spacing = 2.0                            # voxel edge, mm, required
+    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm
 
 Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it. A mesh
 is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes an open mesh an
@@ -52,13 +64,25 @@ from contiplan.obstacles.bvh import (
     read_cached_index,
     write_cached_index,
 )
-from contiplan.obstacles.scene import Box, Capsule, Mesh, Obstacle, Scene, Sphere, check_point
+from contiplan.obstacles.scene import (
+    Box,
+    Capsule,
+    Mesh,
+    Obstacle,
+    PointCloud,
+    Scene,
+    Sphere,
+    check_point,
+    check_size,
+)
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
     "capsule": {"a", "b", "radius", "name"},
     "box": {"center", "size", "name"},
     "mesh": {"file", "scale", "translate", "name", "solid"},
+    "points": {"file", "radius", "scale", "translate", "name"},
+    "voxels": {"file", "spacing", "origin", "name"},
 }
 _TOP_KEYS = {"safe_distance", "name"}
 _REQUIRED: dict[str, set[str]] = {
@@ -66,6 +90,8 @@ _REQUIRED: dict[str, set[str]] = {
     "capsule": {"a", "b", "radius"},
     "box": {"center", "size"},
     "mesh": {"file"},
+    "points": {"file", "radius"},
+    "voxels": {"file", "spacing"},
 }
 
 
@@ -106,10 +132,7 @@ def load_mesh(
     label = name or path.name
     if not path.is_file():
         raise FileFormatError(f"cannot read mesh file {path}: no such file")
-    scale_value = float(scale)
-    if not math.isfinite(scale_value) or scale_value <= 0:
-        raise SceneError(f"mesh {label}: scale must be a positive finite number, got {scale!r}")
-    offset = check_point(translate, f"mesh {label}: translate")
+    scale_value, offset = _transform(f"mesh {label}", scale, translate)
     try:
         content = path.read_bytes()
     except OSError as exc:
@@ -175,6 +198,112 @@ def _cached_index(
     return index
 
 
+def load_points(
+    path: str | Path,
+    radius: float,
+    scale: float = 1.0,
+    translate: object = (0.0, 0.0, 0.0),
+    name: str | None = None,
+) -> PointCloud:
+    """Read a point cloud: a PLY file's vertices (trimesh) or a text file of ``x y z`` rows
+    (comma or blank separated, ``#`` comments; extra columns ignored).
+
+    Args:
+        path: The file.
+        radius: Radius of the ball around every point, mm.
+        scale: Factor applied to the points first.
+        translate: Offset (3,) added after scaling, mm.
+        name: Label; default the file name.
+
+    Raises:
+        FileFormatError: The file is missing, unreadable or has no points.
+        SceneError: Bad ``radius``, ``scale`` or ``translate``.
+    """
+    path = Path(path)
+    label = name or path.name
+    scale_value, offset = _transform(label, scale, translate)
+    if not path.is_file():
+        raise FileFormatError(f"cannot read point file {path}: no such file")
+    try:
+        if path.suffix.lower() == ".ply":
+            import trimesh
+
+            points = np.asarray(trimesh.load(str(path), process=False).vertices, dtype=float)
+        else:
+            text = path.read_text(encoding="utf-8").replace(",", " ")
+            points = np.loadtxt(text.splitlines(), comments="#", ndmin=2)[:, :3]
+    except ImportError:
+        raise ContiplanError(
+            "reading PLY files needs trimesh: pip install 'contiplan[mesh]'"
+        ) from None
+    except Exception as exc:  # numpy and trimesh raise many kinds of errors for bad files
+        raise FileFormatError(f"cannot read point file {path}: {exc}") from None
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise FileFormatError(f"point file {path} has no x y z points")
+    if not np.all(np.isfinite(points)):
+        raise FileFormatError(f"point file {path} has non-finite coordinates")
+    return PointCloud(points * scale_value + offset, radius, label)
+
+
+def voxel_cloud(
+    occupancy: np.ndarray, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
+) -> PointCloud:
+    """An occupancy grid as obstacle: balls circumscribing the occupied voxels.
+
+    The union covers every occupied voxel and reaches at most ``(sqrt(3) - 1) / 2 * spacing``
+    (0.37 voxel) beyond it: clearances are conservative by at most that.
+
+    Args:
+        occupancy: 3-D array, nonzero where occupied; index ``[i, j, k]`` is the voxel whose
+            centre is ``origin + (i + 0.5, j + 0.5, k + 0.5) * spacing``.
+        spacing: Voxel edge, mm (> 0).
+        origin: Corner of voxel ``[0, 0, 0]`` (3,), mm.
+        name: Label.
+
+    Raises:
+        SceneError: Not a 3-D grid, nothing occupied, bad spacing or origin.
+    """
+    grid = np.asarray(occupancy)
+    if grid.ndim != 3:
+        raise SceneError(f"{name}: an occupancy grid is 3-D, got shape {grid.shape}")
+    step = check_size(spacing, f"{name}: spacing")
+    if step <= 0:
+        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    corner = check_point(origin, f"{name}: origin")
+    occupied = np.argwhere(grid != 0)
+    if len(occupied) == 0:
+        raise SceneError(f"{name}: no voxel is occupied")
+    return PointCloud(corner + (occupied + 0.5) * step, step * math.sqrt(3.0) / 2.0, name)
+
+
+def load_voxels(
+    path: str | Path, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str | None = None
+) -> PointCloud:
+    """Read an occupancy grid from a ``.npy`` file (see :func:`voxel_cloud`).
+
+    Raises:
+        FileFormatError: The file is missing or not a NumPy array file.
+        SceneError: See :func:`voxel_cloud`.
+    """
+    path = Path(path)
+    try:
+        grid = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise FileFormatError(f"cannot read occupancy file {path}: {exc}") from None
+    return voxel_cloud(grid, spacing, origin, name or path.name)
+
+
+def _transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
+    """Validated ``scale`` (> 0) and ``translate`` (3,) of a file's points."""
+    try:
+        scale_value = float(scale)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        scale_value = math.nan
+    if not math.isfinite(scale_value) or scale_value <= 0:
+        raise SceneError(f"{label}: scale must be a positive finite number, got {scale!r}")
+    return scale_value, check_point(translate, f"{label}: translate")
+
+
 def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene") -> Scene:
     """Build a scene from parsed TOML data (see the module docstring for the layout).
 
@@ -219,6 +348,25 @@ def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene")
                     obstacles.append(Capsule(table["a"], table["b"], table["radius"], label))
                 elif kind == "box":
                     obstacles.append(Box(table["center"], table["size"], label))
+                elif kind == "points":
+                    obstacles.append(
+                        load_points(
+                            Path(base_dir) / str(table["file"]),
+                            table["radius"],
+                            table.get("scale", 1.0),
+                            table.get("translate", (0.0, 0.0, 0.0)),
+                            table.get("name"),
+                        )
+                    )
+                elif kind == "voxels":
+                    obstacles.append(
+                        load_voxels(
+                            Path(base_dir) / str(table["file"]),
+                            table["spacing"],
+                            table.get("origin", (0.0, 0.0, 0.0)),
+                            table.get("name"),
+                        )
+                    )
                 else:
                     mesh_path = Path(base_dir) / str(table["file"])
                     solid = table.get("solid")

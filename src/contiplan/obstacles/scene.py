@@ -1,4 +1,5 @@
-"""Obstacle scenes: spheres, capsules, axis-aligned boxes and triangle meshes (SPEC 6 and 8).
+"""Obstacle scenes: spheres, capsules, axis-aligned boxes, triangle meshes and point clouds
+(SPEC 6 and 8).
 
 Every obstacle is a frozen value object validated on construction; a :class:`Scene` holds them
 with the ``safe_distance`` the posture adjustment keeps. Lengths in mm. A scene also packs its
@@ -22,6 +23,7 @@ from contiplan.obstacles.bvh import (
     BVHArrays,
     MeshIndex,
     build_index,
+    build_point_index,
     check_index,
     empty_arrays,
 )
@@ -31,8 +33,9 @@ from contiplan.obstacles.bvh import (
 KIND_SPHERE, KIND_CAPSULE, KIND_BOX = 0, 1, 2
 PRIMITIVE_COLUMNS = 8
 # Row layout of the mesh table: obstacle index, first triangle, end triangle, solid flag,
-# the bounding box min (3) and max (3), root node of its tree, closed flag.
-MESH_COLUMNS = 12
+# the bounding box min (3) and max (3), root node of its tree, closed flag, radius (0 for a
+# mesh, the balls' radius for a point cloud).
+MESH_COLUMNS = 13
 
 
 def check_point(value: object, what: str) -> np.ndarray:
@@ -184,8 +187,44 @@ class Mesh:
             )
 
 
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """The union of balls of one radius around scanned points (or occupied voxels' centres).
+
+    Its signed distance is ``min |x - p_i| - radius``: exact outside the union; inside, the
+    depth in the nearest ball (at most the depth in the union). Indexed like a mesh.
+
+    Attributes:
+        points: The points, shape (p, 3), mm.
+        radius: Radius of every ball, mm (>= 0).
+        name: Label used in messages (the file name when loaded).
+        index: The spatial index, built on construction.
+    """
+
+    points: np.ndarray
+    radius: float
+    name: str = "points"
+    index: MeshIndex = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        try:
+            points = np.array(self.points, dtype=float)
+        except (TypeError, ValueError):
+            raise SceneError(f"{self.name}: points must be numbers") from None
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+            raise SceneError(
+                f"{self.name}: points must have shape (p, 3) with p >= 1, got {points.shape}"
+            )
+        if not np.all(np.isfinite(points)):
+            raise SceneError(f"{self.name}: points must be finite (no NaN or inf)")
+        points.setflags(write=False)
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "radius", check_size(self.radius, f"{self.name}: radius"))
+        object.__setattr__(self, "index", build_point_index(points))
+
+
 Primitive = Sphere | Capsule | Box
-Obstacle = Sphere | Capsule | Box | Mesh
+Obstacle = Sphere | Capsule | Box | Mesh | PointCloud
 
 
 class SceneArrays(NamedTuple):
@@ -240,9 +279,10 @@ class Scene:
     def __post_init__(self) -> None:
         obstacles = tuple(self.obstacles)
         for obstacle in obstacles:
-            if not isinstance(obstacle, Sphere | Capsule | Box | Mesh):
+            if not isinstance(obstacle, Sphere | Capsule | Box | Mesh | PointCloud):
                 raise SceneError(
-                    f"an obstacle is a Sphere, Capsule, Box or Mesh, got {type(obstacle).__name__}"
+                    "an obstacle is a Sphere, Capsule, Box, Mesh or PointCloud, got "
+                    f"{type(obstacle).__name__}"
                 )
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "safe_distance", check_size(self.safe_distance, "safe_distance"))
@@ -261,7 +301,8 @@ class Scene:
 
     def to_dict(self) -> dict:
         """JSON-ready scene in the TOML file's layout (SPEC 8): ``safe_distance``, ``name`` and
-        ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name and triangle count.
+        ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name, triangle count, solid
+        flag and the number of degenerate triangles left out of the index.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}
         for obstacle in self.obstacles:
@@ -272,8 +313,11 @@ class Scene:
                          "radius": obstacle.radius}  # fmt: skip
             elif isinstance(obstacle, Box):
                 entry = {"center": obstacle.center.tolist(), "size": obstacle.size.tolist()}
+            elif isinstance(obstacle, PointCloud):
+                entry = {"points": len(obstacle.points), "radius": obstacle.radius}
             else:
-                entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid}
+                entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid,
+                         "degenerate": obstacle.index.degenerate}  # fmt: skip
             entry["name"] = obstacle.name
             data.setdefault(type(obstacle).__name__.lower(), []).append(entry)
         return data
@@ -283,11 +327,14 @@ def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
     rows, radii, indices, mesh_rows = [], [], [], []
     start = node = 0
     for index, obstacle in enumerate(obstacles):
-        if isinstance(obstacle, Mesh):
+        if isinstance(obstacle, Mesh | PointCloud):
             bvh = obstacle.index.arrays
             end = start + len(bvh.triangles)
-            mesh_rows.append([index, start, end, float(obstacle.solid), *bvh.nodes[0, :6], node,
-                              float(obstacle.index.closed)])  # fmt: skip
+            cloud = isinstance(obstacle, PointCloud)
+            solid = 0.0 if cloud else float(obstacle.solid)
+            radius = obstacle.radius if cloud else 0.0
+            mesh_rows.append([index, start, end, solid, *bvh.nodes[0, :6], node,
+                              float(obstacle.index.closed), radius])  # fmt: skip
             indices.append((bvh, start, node))
             start, node = end, node + len(bvh.nodes)
         else:
