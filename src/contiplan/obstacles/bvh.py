@@ -59,14 +59,12 @@ class BVHArrays(NamedTuple):
     """The flattened tree and the triangles it holds, for the compiled kernels.
 
     Attributes:
-        triangles: Triangles in leaf order, degenerate ones left out, shape (t, 3, 3), mm.
-        order: Row of each in the mesh's own triangle array, shape (t,), int32.
-        face_normal: Outward unit normal of each triangle, shape (t, 3).
-        edge_normal: Angle-weighted pseudo-normal of each triangle's edges ab, ac, bc,
-            shape (t, 3, 3) (unit).
-        vertex_normal: Angle-weighted pseudo-normal of each triangle's vertices a, b, c,
-            shape (t, 3, 3) (unit). The normals are float32: they only tell the side (and
-            the distances are computed from the float64 triangles).
+        triangles: Per triangle, in leaf order (degenerate ones left out), ten rows of three:
+            its vertices a, b, c (mm), its outward unit normal, the angle-weighted
+            pseudo-normals of its edges ab, ac, bc and of its vertices a, b, c (unit, rounded
+            to float32: they only tell the side); shape (t, 10, 3). One array, so that a
+            kernel call passes one reference for all of it.
+        order: Row of each triangle in the mesh's own triangle array, shape (t,), int32.
         nodes: One row of :data:`NODE_COLUMNS` numbers per node (node 0 is the root), so that
             a node is read from one place: its axis-aligned box (min (3), max (3), mm); an
             oriented box that holds its triangles, for each of three orthonormal axes (the
@@ -78,10 +76,21 @@ class BVHArrays(NamedTuple):
 
     triangles: np.ndarray
     order: np.ndarray
-    face_normal: np.ndarray
-    edge_normal: np.ndarray
-    vertex_normal: np.ndarray
     nodes: np.ndarray
+
+
+# Positions in the plain tuple the kernels get (:func:`kernel_arrays`).
+BVH_TRIANGLES, BVH_NODES = 0, 1
+# Rows of a triangle's record in BVHArrays.triangles: vertices, face, edge, vertex normals.
+TRIANGLE_ROWS = 10
+_FACE_ROW, _EDGE_ROW, _VERTEX_ROW = 3, 4, 7
+
+
+def kernel_arrays(arrays: BVHArrays) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(triangles, nodes)`` tuple the kernels take: a plain tuple (numba dispatches a
+    NamedTuple argument ~4x slower) of the two arrays they read (each array passed down the
+    kernel calls costs reference counting at every call)."""
+    return arrays.triangles, arrays.nodes
 
 
 class MeshIndex(NamedTuple):
@@ -113,10 +122,8 @@ class MeshIndex(NamedTuple):
 def empty_arrays() -> BVHArrays:
     """A tree with no triangles and no nodes (same dtypes and ranks as a built one)."""
     return BVHArrays(
-        np.zeros((0, 3, 3)), np.zeros(0, np.int32), np.zeros((0, 3), np.float32),
-        np.zeros((0, 3, 3), np.float32), np.zeros((0, 3, 3), np.float32),
-        np.zeros((0, NODE_COLUMNS)),
-    )  # fmt: skip
+        np.zeros((0, TRIANGLE_ROWS, 3)), np.zeros(0, np.int32), np.zeros((0, NODE_COLUMNS))
+    )
 
 
 @njit(cache=True)
@@ -187,11 +194,11 @@ def _node_distance2(px, py, pz, nodes, node, best2):
 def closest_triangle_kernel(px, py, pz, bvh, root, best2):
     """Nearest triangle of the tree at ``root`` to ``p`` if nearer than ``sqrt(best2)``.
 
-    Returns ``(d2, t, feature, x, y, z)``: squared distance (mm^2), the triangle's row in
-    ``bvh.triangles``, its closest feature and the closest point; ``t = -1`` (and
-    ``d2 = best2``) when no triangle is nearer than ``sqrt(best2)``.
+    ``bvh`` is :func:`kernel_arrays`' tuple. Returns ``(d2, t, feature, x, y, z)``: squared
+    distance (mm^2), the triangle's row in the triangles, its closest feature and the closest
+    point; ``t = -1`` (and ``d2 = best2``) when no triangle is nearer than ``sqrt(best2)``.
     """
-    nodes, tris = bvh.nodes, bvh.triangles
+    nodes, tris = bvh[BVH_NODES], bvh[BVH_TRIANGLES]
     stack = np.empty(_STACK, np.int64)
     bounds = np.empty(_STACK)
     best_t, best_f = -1, 0
@@ -232,11 +239,12 @@ def closest_triangle_kernel(px, py, pz, bvh, root, best2):
 def pseudo_normal_kernel(bvh, t, feature):
     """Unit pseudo-normal (x, y, z) of the closest ``feature`` (a ``FEATURE_*`` code) of ``t``."""
     if feature == FEATURE_FACE:
-        n = bvh.face_normal[t]
+        row = _FACE_ROW
     elif feature < FEATURE_EDGE:
-        n = bvh.vertex_normal[t, feature - FEATURE_VERTEX]
+        row = _VERTEX_ROW + feature - FEATURE_VERTEX
     else:
-        n = bvh.edge_normal[t, feature - FEATURE_EDGE]
+        row = _EDGE_ROW + feature - FEATURE_EDGE
+    n = bvh[BVH_TRIANGLES][t, row]
     return n[0], n[1], n[2]
 
 
@@ -341,6 +349,11 @@ def _build_kernel(tris, area_normal, leaf_size, order, nodes):
     return count
 
 
+def _records(vertices: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Triangle records (t, 10, 3) from vertices (t, 3, 3) and float32 normals (t, 7, 3)."""
+    return np.ascontiguousarray(np.concatenate([vertices, normals.astype(float)], axis=1))
+
+
 def _unit(vectors: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
     return vectors / np.where(norm > 0.0, norm, 1.0)
@@ -411,10 +424,10 @@ def build_index(triangles: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshIndex:
     count = 0
     if len(tris):
         count = _build_kernel(tris, cross[kept], max(1, int(leaf_size)), order, nodes)
+    normals = np.concatenate([face[:, None], edge_normal, vertex_normal], axis=1)
     arrays = BVHArrays(
-        np.ascontiguousarray(tris[order]), kept[order].astype(np.int32),
-        face[order].astype(np.float32), edge_normal[order].astype(np.float32),
-        vertex_normal[order].astype(np.float32), nodes[:count].copy(),
+        _records(tris[order], normals[order].astype(np.float32)), kept[order].astype(np.int32),
+        nodes[:count].copy(),
     )  # fmt: skip
     for array in arrays:
         array.setflags(write=False)
@@ -436,9 +449,8 @@ def build_point_index(points: np.ndarray, leaf_size: int = LEAF_SIZE) -> MeshInd
     if len(tris):
         count = _build_kernel(tris, np.zeros((len(tris), 3)), max(1, int(leaf_size)), order,
                               nodes)  # fmt: skip
-    none = np.zeros((len(tris), 3, 3), np.float32)
-    arrays = BVHArrays(np.ascontiguousarray(tris[order]), order.astype(np.int32),
-                       none[:, 0].copy(), none, none.copy(), nodes[:count].copy())  # fmt: skip
+    none = np.zeros((len(tris), TRIANGLE_ROWS - 3, 3), np.float32)
+    arrays = BVHArrays(_records(tris[order], none), order.astype(np.int32), nodes[:count].copy())
     for array in arrays:
         array.setflags(write=False)
     return MeshIndex(arrays, 0, 0, False)
@@ -451,8 +463,7 @@ def check_index(index: MeshIndex, triangles: np.ndarray, same_triangles: bool = 
     arrays = index.arrays
     t, nodes = len(arrays.order), len(arrays.nodes)
     shapes_ok = (
-        arrays.triangles.shape == (t, 3, 3) and arrays.face_normal.shape == (t, 3)
-        and arrays.edge_normal.shape == (t, 3, 3) and arrays.vertex_normal.shape == (t, 3, 3)
+        arrays.triangles.shape == (t, TRIANGLE_ROWS, 3)
         and arrays.nodes.shape == (nodes, NODE_COLUMNS) and t + index.degenerate == len(triangles)
         and (nodes >= 1) == (t >= 1)
     )  # fmt: skip
@@ -468,7 +479,9 @@ def check_index(index: MeshIndex, triangles: np.ndarray, same_triangles: bool = 
         return False
     if np.any(first[~inner] + count[~inner] > t) or count.sum() != t:
         return False
-    return not same_triangles or bool(np.array_equal(arrays.triangles, triangles[arrays.order]))
+    return not same_triangles or bool(
+        np.array_equal(arrays.triangles[:, :3], triangles[arrays.order])
+    )
 
 
 def _digest(index: MeshIndex) -> str:
@@ -495,19 +508,17 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
-            stored = {name: data[name] for name in BVHArrays._fields if name != "triangles"}
+            order, normals, nodes = data["order"], data["normals"], data["nodes"]
             counts, digest = data["counts"], data["digest"]
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
-    dtypes = (np.int32, np.float32, np.float32, np.float32, np.float64)
-    if counts.shape != (3,) or any(
-        a.dtype != d for a, d in zip(stored.values(), dtypes, strict=True)
-    ):
+    if counts.shape != (3,) or (order.dtype, normals.dtype) != (np.int32, np.float32):
         return None
-    order = stored["order"]
-    if order.ndim != 1 or (len(order) and order.max() >= len(triangles)):
+    if order.ndim != 1 or normals.shape != (len(order), TRIANGLE_ROWS - 3, 3):
         return None
-    arrays = BVHArrays(np.ascontiguousarray(triangles[order]), **{**stored, "order": order})
+    if len(order) and (order.min() < 0 or order.max() >= len(triangles)):
+        return None
+    arrays = BVHArrays(_records(triangles[order], normals), order, nodes.astype(float))
     index = MeshIndex(arrays, int(counts[0]), int(counts[1]), bool(counts[2]))
     # its triangles were just taken from the mesh: the digest compares them with the build's
     if not check_index(index, triangles, same_triangles=False) or _digest(index) != str(digest):
@@ -524,10 +535,12 @@ def write_cached_index(path: str | Path, key: str, index: MeshIndex) -> bool:
     from contiplan.io import atomic_write_bytes
 
     buffer = io.BytesIO()
-    stored = {name: getattr(index.arrays, name) for name in BVHArrays._fields}
-    del stored["triangles"]  # re-made from the mesh file and `order`
+    arrays = index.arrays
     counts = np.array([index.degenerate, index.open_edges, int(index.inward)], np.int64)
-    np.savez(buffer, key=np.array(key), digest=np.array(_digest(index)), counts=counts, **stored)
+    # the vertices are re-made from the mesh file and `order`
+    np.savez(buffer, key=np.array(key), digest=np.array(_digest(index)), counts=counts,
+             order=arrays.order, normals=arrays.triangles[:, 3:].astype(np.float32),
+             nodes=arrays.nodes)  # fmt: skip
     try:
         atomic_write_bytes(path, buffer.getvalue())
     except FileFormatError:

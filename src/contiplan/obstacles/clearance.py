@@ -21,6 +21,7 @@ from numba import njit
 from contiplan.kinematics.pcc import backbone_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.obstacles.bvh import (
+    BVH_TRIANGLES,
     closest_feature_kernel,
     closest_triangle_kernel,
     pseudo_normal_kernel,
@@ -110,7 +111,7 @@ def primitive_distance_kernel(px, py, pz, row, radius, normal):
 def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
     """Signed distance of ``p`` to one packed mesh, or ``bound`` if it cannot be smaller.
 
-    ``bvh`` holds the scene's mesh index (:class:`contiplan.obstacles.bvh.BVHArrays`),
+    ``bvh`` holds the scene's mesh index (:func:`contiplan.obstacles.bvh.kernel_arrays`),
     ``mesh`` is a mesh row (13,) (a point cloud's row has its balls' radius last, subtracted
     from the distance to the nearest point); ``normal`` gets the outward unit normal when the
     distance is below ``bound``.
@@ -137,7 +138,8 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
             inside = (px - bx) * nx + (py - by) * ny + (pz - bz) * nz < 0.0
         else:  # flagged solid but open: the winding number, O(triangles)
             start, end = int(mesh[1]), int(mesh[2])
-            inside = abs(winding_number_kernel(px, py, pz, bvh.triangles, start, end)) > 0.5
+            triangles = bvh[BVH_TRIANGLES]
+            inside = abs(winding_number_kernel(px, py, pz, triangles, start, end)) > 0.5
         if inside:
             _set(normal, bx - px, by - py, bz - pz)
             return -distance

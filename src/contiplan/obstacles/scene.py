@@ -26,6 +26,7 @@ from contiplan.obstacles.bvh import (
     build_point_index,
     check_index,
     empty_arrays,
+    kernel_arrays,
 )
 
 # Row layout of the primitive table handed to the kernels (8 columns): kind, obstacle index,
@@ -234,8 +235,9 @@ class SceneArrays(NamedTuple):
         primitives: One row per sphere, capsule or box, shape (k, 8), laid out as in
             :func:`pack_primitive`.
         capsule_radius: Radius of each primitive row, shape (k,), mm (0 for boxes).
-        bvh: The meshes' indices stacked (triangles, normals, tree nodes), see
-            :class:`contiplan.obstacles.bvh.BVHArrays`.
+        bvh: The meshes' and point clouds' indices stacked (triangles, normals, tree nodes):
+            the fields of :class:`contiplan.obstacles.bvh.BVHArrays` as a plain tuple
+            (:func:`contiplan.obstacles.bvh.kernel_arrays`).
         meshes: One row per mesh, shape (M, 12): obstacle index, first and end triangle in
             ``bvh.triangles``, solid flag, bounding box min (3) and max (3), root node in the
             ``bvh`` node arrays, closed flag (1: signed by pseudo-normals).
@@ -243,7 +245,7 @@ class SceneArrays(NamedTuple):
 
     primitives: np.ndarray
     capsule_radius: np.ndarray
-    bvh: BVHArrays
+    bvh: tuple[np.ndarray, ...]
     meshes: np.ndarray
 
 
@@ -346,7 +348,7 @@ def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
     radii_array = np.array(radii, dtype=float)
     for array in (primitives, meshes, radii_array):
         array.setflags(write=False)
-    return SceneArrays(primitives, radii_array, _stack(indices), meshes)
+    return SceneArrays(primitives, radii_array, kernel_arrays(_stack(indices)), meshes)
 
 
 def _stack(indices: list[tuple[BVHArrays, int, int]]) -> BVHArrays:
