@@ -6,10 +6,11 @@ the median centroid along the longest axis of their centroids' box (quickselect,
 down to leaves of at most :data:`LEAF_SIZE` triangles; each node keeps its axis-aligned box and
 an oriented box whose first axis is its triangles' mean normal. A query walks the tree depth
 first, nearer child first, and skips every node whose boxes are no nearer than the best
-triangle so far,
-so the closest point is the same as visiting every triangle (the same arithmetic,
+triangle so far, so the closest point is the same as visiting every triangle (the same arithmetic,
 :func:`closest_feature_kernel`) in time that grows with log(triangles) for points near the
-surface.
+surface (on smooth surfaces the oriented boxes keep far points cheap too).
+Point clouds use the same tree (:func:`build_point_index`: a point is a triangle of three equal
+vertices).
 
 Inside or outside a closed mesh is told by the angle-weighted pseudo-normal of the closest
 feature (face, edge or vertex; Baerentzen and Aanaes, IEEE TVCG 11(3), 2005): the point is
