@@ -87,3 +87,7 @@ class ServingError(ContiplanError):
 
 class RecordingError(FileFormatError):
     """A recording CSV has missing, unknown or malformed columns, or too few rows."""
+
+
+class ContiplanWarning(UserWarning):
+    """A result is still computed, but slower or less certain than usual (the text says why)."""

@@ -1,4 +1,5 @@
-"""Reading scenes from TOML files and meshes from STL/OBJ files (docs/conventions.md#scene-file).
+"""Reading scenes from TOML files, triangle meshes (STL/OBJ/PLY...), point clouds (PLY/XYZ) and
+occupancy grids (NumPy) (docs/conventions.md#scene-file).
 
 A scene file::
 
@@ -23,12 +24,30 @@ A scene file::
     file = "rock.stl"                        # relative to the scene file; STL, OBJ, PLY, ...
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
+    solid = true                             # optional: true requires a closed mesh
 
-Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it.
+    [[points]]                               # a point cloud: the union of balls
+    file = "scan.xyz"                        # PLY (vertices), or text: x y z per line
+    radius = 1.0                             # mm, required
+    scale = 1.0                              # optional, applied first
+    translate = [0.0, 0.0, 0.0]              # optional, mm
+
+    [[voxels]]                               # an occupancy grid (.npy, 3-D, nonzero = occupied)
+    file = "occupancy.npy"
+    spacing = 2.0                            # voxel edge, mm, required
+    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm
+
+Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it. A mesh
+is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes an open mesh an
+error, ``solid = false`` makes a closed one a shell. Its spatial index
+(:mod:`contiplan.obstacles.bvh`) is cached next to the file as ``<file>.contiplan-bvh.npz``,
+keyed by the SHA-256 of the file's bytes, ``scale`` and ``translate``; a cache that does not
+match is rebuilt (and rewritten), one that cannot be written is skipped.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import math
 import os
@@ -38,14 +57,35 @@ from pathlib import Path
 import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError, SceneError
-from contiplan.obstacles.scene import Box, Capsule, Mesh, Obstacle, Scene, Sphere, check_point
+from contiplan.obstacles.bvh import (
+    INDEX_VERSION,
+    LEAF_SIZE,
+    MeshIndex,
+    build_index,
+    cache_path,
+    read_cached_index,
+    write_cached_index,
+)
+from contiplan.obstacles.scene import (
+    Box,
+    Capsule,
+    Mesh,
+    Obstacle,
+    PointCloud,
+    Scene,
+    Sphere,
+    check_point,
+    check_size,
+)
 from contiplan.safe_io import read_input_bytes, read_input_text
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
     "capsule": {"a", "b", "radius", "name"},
     "box": {"center", "size", "name"},
-    "mesh": {"file", "scale", "translate", "name"},
+    "mesh": {"file", "scale", "translate", "name", "solid"},
+    "points": {"file", "radius", "scale", "translate", "name"},
+    "voxels": {"file", "spacing", "origin", "name"},
 }
 _TOP_KEYS = {"safe_distance", "name"}
 _REQUIRED: dict[str, set[str]] = {
@@ -53,6 +93,8 @@ _REQUIRED: dict[str, set[str]] = {
     "capsule": {"a", "b", "radius"},
     "box": {"center", "size"},
     "mesh": {"file"},
+    "points": {"file", "radius"},
+    "voxels": {"file", "spacing"},
 }
 
 
@@ -61,21 +103,27 @@ def load_mesh(
     scale: float = 1.0,
     translate: object = (0.0, 0.0, 0.0),
     name: str | None = None,
+    solid: bool | None = None,
+    cache: bool = True,
 ) -> Mesh:
-    """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh.
+    """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh, and index it.
 
     Args:
         path: The mesh file.
         scale: Factor applied to the vertices first (e.g. 1000 for a file in metres).
         translate: Offset (3,) added after scaling, mm.
         name: Label; default the file name.
+        solid: ``True``: the mesh must be closed (a solid); ``False``: a thin shell; ``None``:
+            a solid when closed.
+        cache: Read and write the index cache next to the file (see the module docstring).
 
     Returns:
-        A :class:`Mesh`, solid when the file's mesh is closed (watertight).
+        A :class:`Mesh` with its index.
 
     Raises:
         ContiplanError: trimesh is missing (``pip install 'contiplan[mesh]'``).
         FileFormatError: The file is missing, unreadable or has no triangles.
+        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``.
     """
     try:
         import trimesh
@@ -85,22 +133,187 @@ def load_mesh(
         ) from None
     path = Path(path)
     label = name or path.name
-    data = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
-    try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=path.suffix.lstrip("."), force="mesh")
-    except Exception as exc:  # trimesh raises many kinds of errors for bad files
-        raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
-    faces = getattr(loaded, "faces", None)
-    if faces is None or len(faces) == 0:
+    scale_value, offset = _transform(f"mesh {label}", scale, translate)
+    content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    triangles = _binary_stl(content)
+    if triangles is None:
+        try:
+            # unprocessed: the index merges vertices itself, and trimesh's merge is slow
+            loaded = trimesh.load(
+                io.BytesIO(content), file_type=path.suffix.lstrip("."), force="mesh",
+                process=False,
+            )  # fmt: skip
+        except Exception as exc:  # trimesh raises many kinds of errors for bad files
+            raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
+        faces = getattr(loaded, "faces", None)
+        if faces is None or len(faces) == 0:
+            raise FileFormatError(f"mesh file {path} has no triangles")
+        # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
+        triangles = np.asarray(loaded.vertices, dtype=float)[np.asarray(faces)]
+    elif len(triangles) == 0:
         raise FileFormatError(f"mesh file {path} has no triangles")
-    scale_value = float(scale)
-    if not math.isfinite(scale_value) or scale_value <= 0:
-        raise SceneError(f"mesh {label}: scale must be a positive finite number, got {scale!r}")
-    offset = check_point(translate, f"mesh {label}: translate")
-    triangles = np.asarray(loaded.triangles, dtype=float) * scale_value + offset
+    triangles = triangles * scale_value + offset
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
-    return Mesh(triangles, solid=bool(loaded.is_watertight), name=label)
+    index = _cached_index(path, content, scale_value, offset, triangles, cache)
+    if solid and not index.closed:
+        raise SceneError(
+            f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
+            "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
+        )
+    return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
+                index=index)  # fmt: skip
+
+
+_STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
+
+
+def _binary_stl(content: bytes) -> np.ndarray | None:
+    """Triangles (t, 3, 3) of a binary STL file's bytes, read directly (what trimesh reads,
+    without its overhead); ``None`` when the bytes are not binary STL."""
+    if len(content) < 84:
+        return None
+    count = int(np.frombuffer(content, "<u4", 1, 80)[0])
+    if len(content) != 84 + _STL_RECORD.itemsize * count:
+        return None
+    records = np.frombuffer(content, _STL_RECORD, count, 84)
+    return records["vertices"].astype(float)
+
+
+def _cached_index(
+    path: Path, content: bytes, scale: float, offset: np.ndarray, triangles: np.ndarray,
+    cache: bool,
+) -> MeshIndex:  # fmt: skip
+    """The mesh's index from its cache when that was made for these bytes and options, else
+    built (and cached when the folder is writable)."""
+    key = (
+        f"sha256={hashlib.sha256(content).hexdigest()} scale={scale!r} "
+        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
+    )
+    where = cache_path(path)
+    index = read_cached_index(where, key, triangles) if cache else None
+    if index is None:
+        index = build_index(triangles)
+        if cache:
+            write_cached_index(where, key, index)
+    return index
+
+
+def load_points(
+    path: str | Path,
+    radius: float,
+    scale: float = 1.0,
+    translate: object = (0.0, 0.0, 0.0),
+    name: str | None = None,
+) -> PointCloud:
+    """Read a point cloud: a PLY file's vertices (trimesh) or a text file of ``x y z`` rows
+    (comma or blank separated, ``#`` comments; extra columns ignored).
+
+    Args:
+        path: The file.
+        radius: Radius of the ball around every point, mm.
+        scale: Factor applied to the points first.
+        translate: Offset (3,) added after scaling, mm.
+        name: Label; default the file name.
+
+    Raises:
+        FileFormatError: The file is missing, unreadable or has no points.
+        SceneError: Bad ``radius``, ``scale`` or ``translate``.
+    """
+    path = Path(path)
+    label = name or path.name
+    scale_value, offset = _transform(label, scale, translate)
+    content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    try:
+        if path.suffix.lower() == ".ply":
+            import trimesh
+
+            loaded = trimesh.load(io.BytesIO(content), file_type="ply", process=False)
+            points = np.asarray(loaded.vertices, dtype=float)
+        else:
+            text = content.decode("utf-8").replace(",", " ")
+            points = np.loadtxt(text.splitlines(), comments="#", ndmin=2)[:, :3]
+    except ImportError:
+        raise ContiplanError(
+            "reading PLY files needs trimesh: pip install 'contiplan[mesh]'"
+        ) from None
+    except Exception as exc:  # numpy and trimesh raise many kinds of errors for bad files
+        raise FileFormatError(f"cannot read point file {path}: {exc}") from None
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise FileFormatError(f"point file {path} has no x y z points")
+    if not np.all(np.isfinite(points)):
+        raise FileFormatError(f"point file {path} has non-finite coordinates")
+    return PointCloud(points * scale_value + offset, radius, label)
+
+
+def voxel_cloud(
+    occupancy: np.ndarray, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
+) -> PointCloud:
+    """An occupancy grid as obstacle: balls circumscribing the occupied voxels.
+
+    The union covers every occupied voxel and reaches at most ``(sqrt(3) - 1) / 2 * spacing``
+    (0.37 voxel) beyond it: clearances are conservative by at most that.
+
+    Args:
+        occupancy: 3-D array, nonzero where occupied; index ``[i, j, k]`` is the voxel whose
+            centre is ``origin + (i + 0.5, j + 0.5, k + 0.5) * spacing``.
+        spacing: Voxel edge, mm (> 0).
+        origin: Corner of voxel ``[0, 0, 0]`` (3,), mm.
+        name: Label.
+
+    Raises:
+        SceneError: Not a 3-D grid, nothing occupied, bad spacing or origin.
+    """
+    grid = np.asarray(occupancy)
+    if grid.ndim != 3:
+        raise SceneError(f"{name}: an occupancy grid is 3-D, got shape {grid.shape}")
+    step = check_size(spacing, f"{name}: spacing")
+    if step <= 0:
+        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    corner = check_point(origin, f"{name}: origin")
+    occupied = np.argwhere(grid != 0)
+    if len(occupied) == 0:
+        raise SceneError(f"{name}: no voxel is occupied")
+    return PointCloud(corner + (occupied + 0.5) * step, step * math.sqrt(3.0) / 2.0, name)
+
+
+def load_voxels(
+    path: str | Path, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str | None = None
+) -> PointCloud:
+    """Read an occupancy grid from a ``.npy`` file (see :func:`voxel_cloud`).
+
+    Raises:
+        FileFormatError: The file is missing or not a NumPy array file.
+        SceneError: See :func:`voxel_cloud`.
+    """
+    path = Path(path)
+    content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    stream = io.BytesIO(content)
+    try:
+        # the header's shape must fit the bytes that follow it before numpy allocates the array
+        npy = np.lib.format
+        version = npy.read_magic(stream)
+        read_header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+        shape, _, dtype = read_header(stream)
+        declared = math.prod(shape) * dtype.itemsize
+        if dtype.hasobject or declared != len(content) - stream.tell():
+            raise ValueError(f"its header declares {shape} {dtype}, not what the file holds")
+        stream.seek(0)
+        grid = np.load(stream, allow_pickle=False)
+    except (OSError, ValueError, EOFError, TypeError) as exc:
+        raise FileFormatError(f"cannot read occupancy file {path}: {exc}") from None
+    return voxel_cloud(grid, spacing, origin, name or path.name)
+
+
+def _transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
+    """Validated ``scale`` (> 0) and ``translate`` (3,) of a file's points."""
+    try:
+        scale_value = float(scale)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        scale_value = math.nan
+    if not math.isfinite(scale_value) or scale_value <= 0:
+        raise SceneError(f"{label}: scale must be a positive finite number, got {scale!r}")
+    return scale_value, check_point(translate, f"{label}: translate")
 
 
 def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene") -> Scene:
@@ -147,14 +360,37 @@ def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene")
                     obstacles.append(Capsule(table["a"], table["b"], table["radius"], label))
                 elif kind == "box":
                     obstacles.append(Box(table["center"], table["size"], label))
+                elif kind == "points":
+                    obstacles.append(
+                        load_points(
+                            Path(base_dir) / str(table["file"]),
+                            table["radius"],
+                            table.get("scale", 1.0),
+                            table.get("translate", (0.0, 0.0, 0.0)),
+                            table.get("name"),
+                        )
+                    )
+                elif kind == "voxels":
+                    obstacles.append(
+                        load_voxels(
+                            Path(base_dir) / str(table["file"]),
+                            table["spacing"],
+                            table.get("origin", (0.0, 0.0, 0.0)),
+                            table.get("name"),
+                        )
+                    )
                 else:
                     mesh_path = Path(base_dir) / str(table["file"])
+                    solid = table.get("solid")
+                    if solid is not None and not isinstance(solid, bool):
+                        raise SceneError(f"solid must be true or false, got {solid!r}")
                     obstacles.append(
                         load_mesh(
                             mesh_path,
                             table.get("scale", 1.0),
                             table.get("translate", (0.0, 0.0, 0.0)),
                             table.get("name"),
+                            solid,
                         )
                     )
             except SceneError as exc:

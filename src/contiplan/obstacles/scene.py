@@ -1,4 +1,5 @@
-"""Obstacle scenes: spheres, capsules, boxes and triangle meshes (docs/conventions.md#scene-file).
+"""Obstacle scenes: spheres, capsules, axis-aligned boxes, triangle meshes and point clouds
+(docs/conventions.md#scene-file).
 
 Every obstacle is a frozen value object validated on construction (the one obstacle model:
 the drawings in :mod:`contiplan.viz` use these classes too); a :class:`Scene` holds them
@@ -10,12 +11,24 @@ arrays, so they compare by identity; compare ``Scene.to_dict()`` for equal conte
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from contiplan.errors import SceneError
+from contiplan.errors import ContiplanWarning, SceneError
+from contiplan.obstacles.bvh import (
+    NODE_COUNT,
+    NODE_FIRST,
+    BVHArrays,
+    MeshIndex,
+    build_index,
+    build_point_index,
+    check_index,
+    empty_arrays,
+    kernel_arrays,
+)
 from contiplan.paths.path import MAX_COORDINATE_MM
 
 # Row layout of the primitive table handed to the kernels (8 columns): kind, obstacle index,
@@ -23,8 +36,9 @@ from contiplan.paths.path import MAX_COORDINATE_MM
 KIND_SPHERE, KIND_CAPSULE, KIND_BOX = 0, 1, 2
 PRIMITIVE_COLUMNS = 8
 # Row layout of the mesh table: obstacle index, first triangle, end triangle, solid flag,
-# then the bounding box min (3) and max (3).
-MESH_COLUMNS = 10
+# the bounding box min (3) and max (3), root node of its tree, closed flag, radius (0 for a
+# mesh, the balls' radius for a point cloud).
+MESH_COLUMNS = 13
 
 
 def check_point(value: object, what: str) -> np.ndarray:
@@ -146,15 +160,21 @@ class Box:
 class Mesh:
     """A triangle mesh: a solid when closed (watertight), else a thin shell.
 
+    Its spatial index (:mod:`contiplan.obstacles.bvh`) is built on construction unless given.
+    A mesh flagged ``solid`` that is not closed gets a :class:`ContiplanWarning`; its inside is
+    then told by the generalised winding number, which visits every triangle.
+
     Attributes:
         triangles: Vertices of each triangle, shape (t, 3, 3), mm.
         solid: Whether points can be inside (closed mesh); clearance is then signed.
         name: Label used in messages (the file name when loaded).
+        index: The spatial index; degenerate triangles are left out of it and counted.
     """
 
     triangles: np.ndarray
     solid: bool = True
     name: str = "mesh"
+    index: MeshIndex | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -172,8 +192,24 @@ class Mesh:
                 f"{MAX_COORDINATE_MM:g} mm in size"
             )
         triangles.setflags(write=False)
+        index = self.index
+        if index is not None and not check_index(index, triangles):
+            raise SceneError(f"{self.name}: the given index does not fit the triangles")
+        if index is None:
+            index = build_index(triangles)
+        if index.degenerate == len(triangles):
+            raise SceneError(f"{self.name}: all {len(triangles)} triangles are degenerate")
         object.__setattr__(self, "triangles", triangles)
         object.__setattr__(self, "solid", bool(self.solid))
+        object.__setattr__(self, "index", index)
+        if self.solid and not index.closed:
+            warnings.warn(
+                f"mesh {self.name} is flagged solid but not closed ({index.open_edges} edges "
+                "not shared by exactly two triangles): its inside is told by the winding "
+                "number, which visits every triangle a query",
+                ContiplanWarning,
+                stacklevel=2,
+            )
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -182,8 +218,51 @@ class Mesh:
         return flat.min(axis=0), flat.max(axis=0)
 
 
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """The union of balls of one radius around scanned points (or occupied voxels' centres).
+
+    Its signed distance is ``min |x - p_i| - radius``: exact outside the union; inside, the
+    depth in the nearest ball (at most the depth in the union). Indexed like a mesh.
+
+    Attributes:
+        points: The points, shape (p, 3), mm.
+        radius: Radius of every ball, mm (>= 0).
+        name: Label used in messages (the file name when loaded).
+        index: The spatial index, built on construction.
+    """
+
+    points: np.ndarray
+    radius: float
+    name: str = "points"
+    index: MeshIndex = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        try:
+            points = np.array(self.points, dtype=float)
+        except (TypeError, ValueError):
+            raise SceneError(f"{self.name}: points must be numbers") from None
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+            raise SceneError(
+                f"{self.name}: points must have shape (p, 3) with p >= 1, got {points.shape}"
+            )
+        if not np.all(np.abs(points) <= MAX_COORDINATE_MM):  # NaN fails too
+            raise SceneError(
+                f"{self.name}: points must be finite and at most {MAX_COORDINATE_MM:g} mm in size"
+            )
+        points.setflags(write=False)
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "radius", check_size(self.radius, f"{self.name}: radius"))
+        object.__setattr__(self, "index", build_point_index(points))
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)`` of the balls, each (3,), mm."""
+        return self.points.min(axis=0) - self.radius, self.points.max(axis=0) + self.radius
+
+
 Primitive = Sphere | Capsule | Box
-Obstacle = Sphere | Capsule | Box | Mesh
+Obstacle = Sphere | Capsule | Box | Mesh | PointCloud
 
 
 class SceneArrays(NamedTuple):
@@ -193,14 +272,17 @@ class SceneArrays(NamedTuple):
         primitives: One row per sphere, capsule or box, shape (k, 8), laid out as in
             :func:`pack_primitive`.
         capsule_radius: Radius of each primitive row, shape (k,), mm (0 for boxes).
-        triangles: All mesh triangles stacked, shape (T, 3, 3), mm.
-        meshes: One row per mesh, shape (M, 10): obstacle index, first and end triangle,
-            solid flag, bounding box min (3) and max (3).
+        bvh: The meshes' and point clouds' indices stacked (triangles, normals, tree nodes):
+            the fields of :class:`contiplan.obstacles.bvh.BVHArrays` as a plain tuple
+            (:func:`contiplan.obstacles.bvh.kernel_arrays`).
+        meshes: One row per mesh, shape (M, 12): obstacle index, first and end triangle in
+            ``bvh.triangles``, solid flag, bounding box min (3) and max (3), root node in the
+            ``bvh`` node arrays, closed flag (1: signed by pseudo-normals).
     """
 
     primitives: np.ndarray
     capsule_radius: np.ndarray
-    triangles: np.ndarray
+    bvh: tuple[np.ndarray, ...]
     meshes: np.ndarray
 
 
@@ -236,9 +318,10 @@ class Scene:
     def __post_init__(self) -> None:
         obstacles = tuple(self.obstacles)
         for obstacle in obstacles:
-            if not isinstance(obstacle, Sphere | Capsule | Box | Mesh):
+            if not isinstance(obstacle, Sphere | Capsule | Box | Mesh | PointCloud):
                 raise SceneError(
-                    f"an obstacle is a Sphere, Capsule, Box or Mesh, got {type(obstacle).__name__}"
+                    "an obstacle is a Sphere, Capsule, Box, Mesh or PointCloud, got "
+                    f"{type(obstacle).__name__}"
                 )
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "safe_distance", check_size(self.safe_distance, "safe_distance"))
@@ -257,7 +340,8 @@ class Scene:
 
     def to_dict(self) -> dict:
         """JSON-ready scene as in docs/conventions.md#scene-file: ``safe_distance``, ``name`` and
-        ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name and triangle count.
+        ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name, triangle count, solid
+        flag and the number of degenerate triangles left out of the index.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}
         for obstacle in self.obstacles:
@@ -268,36 +352,59 @@ class Scene:
                          "radius": obstacle.radius}  # fmt: skip
             elif isinstance(obstacle, Box):
                 entry = {"center": obstacle.center.tolist(), "size": obstacle.size.tolist()}
+            elif isinstance(obstacle, PointCloud):
+                entry = {"points": len(obstacle.points), "radius": obstacle.radius}
             else:
-                entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid}
+                entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid,
+                         "degenerate": obstacle.index.degenerate}  # fmt: skip
             entry["name"] = obstacle.name
             data.setdefault(type(obstacle).__name__.lower(), []).append(entry)
         return data
 
 
 def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
-    rows, radii, triangle_blocks, mesh_rows = [], [], [], []
-    start = 0
+    rows, radii, indices, mesh_rows = [], [], [], []
+    start = node = 0
     for index, obstacle in enumerate(obstacles):
-        if isinstance(obstacle, Mesh):
-            tris = obstacle.triangles
-            flat = tris.reshape(-1, 3)
-            end = start + len(tris)
-            mesh_rows.append([index, start, end, float(obstacle.solid),
-                              *flat.min(axis=0), *flat.max(axis=0)])  # fmt: skip
-            triangle_blocks.append(tris)
-            start = end
+        if isinstance(obstacle, Mesh | PointCloud):
+            bvh = obstacle.index.arrays
+            end = start + len(bvh.triangles)
+            cloud = isinstance(obstacle, PointCloud)
+            solid = 0.0 if cloud else float(obstacle.solid)
+            radius = obstacle.radius if cloud else 0.0
+            mesh_rows.append([index, start, end, solid, *bvh.nodes[0, :6], node,
+                              float(obstacle.index.closed), radius])  # fmt: skip
+            indices.append((bvh, start, node))
+            start, node = end, node + len(bvh.nodes)
         else:
             row, radius = pack_primitive(obstacle, index)
             rows.append(row)
             radii.append(radius)
     primitives = np.array(rows, dtype=float).reshape(-1, PRIMITIVE_COLUMNS)
-    triangles = (
-        np.ascontiguousarray(np.concatenate(triangle_blocks)) if triangle_blocks
-        else np.zeros((0, 3, 3))
-    )  # fmt: skip
     meshes = np.array(mesh_rows, dtype=float).reshape(-1, MESH_COLUMNS)
-    packed = SceneArrays(primitives, np.array(radii, dtype=float), triangles, meshes)
-    for array in packed:
+    radii_array = np.array(radii, dtype=float)
+    for array in (primitives, meshes, radii_array):
         array.setflags(write=False)
-    return packed
+    return SceneArrays(primitives, radii_array, kernel_arrays(_stack(indices)), meshes)
+
+
+def _stack(indices: list[tuple[BVHArrays, int, int]]) -> BVHArrays:
+    """One tree array set for all meshes: child and leaf rows shifted by each mesh's offsets."""
+    if not indices:
+        return empty_arrays()
+    if len(indices) == 1:
+        return indices[0][0]  # no copy of a large mesh's index
+    node_blocks = []
+    for bvh, triangle_offset, node_offset in indices:
+        nodes = bvh.nodes.copy()
+        nodes[:, NODE_FIRST] += np.where(nodes[:, NODE_COUNT] > 0, triangle_offset, node_offset)
+        node_blocks.append(nodes)
+    fields = {
+        name: np.concatenate([getattr(bvh, name) for bvh, _, _ in indices])
+        for name in BVHArrays._fields
+        if name != "nodes"
+    }
+    stacked = BVHArrays(**fields, nodes=np.concatenate(node_blocks))
+    for array in stacked:
+        array.setflags(write=False)
+    return stacked
