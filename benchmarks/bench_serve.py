@@ -138,6 +138,39 @@ def _in_process(planner: str, points: np.ndarray, duration: float) -> dict:
     return {"times": np.array(times), "lost": 0, "disorder": 0, "errors": errors, "late": 0}
 
 
+def _served_rows(zmq: object, planner: str, busy_ms: str, points: np.ndarray, args) -> list:
+    """One client at ``args.rate``, then ``args.clients`` at once, against a served process."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
+         planner, "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", busy_ms],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
+    try:
+        endpoint = process.stdout.readline().split()[3]
+        single: dict = {}
+        _drive(zmq, endpoint, points, args.rate, args.duration, single,
+               rss_probe=lambda pid=process.pid: _rss_mb(pid))  # fmt: skip
+        rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", [single], args.duration)]
+        runs = [{} for _ in range(args.clients)]
+        threads = [
+            threading.Thread(
+                target=_drive, args=(zmq, endpoint, points, args.client_rate, args.duration, run)
+            )
+            for run in runs
+        ]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        mode = f"{args.clients} x {args.client_rate:g} Hz{label}"
+        rows.append(_row(planner, mode, runs, args.duration))
+        return rows
+    finally:
+        process.terminate()
+        process.wait(30)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds a run (60)")
@@ -145,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clients", type=int, default=10, help="clients at once (10)")
     parser.add_argument("--client-rate", type=float, default=100.0, help="each, Hz (100)")
     parser.add_argument("--planners", default="pahf,pahf-refine", help="comma-separated")
+    parser.add_argument(
+        "--busy-poll-ms", default="0", help="server --busy-poll-ms values, comma-separated (0)"
+    )
     args = parser.parse_args(argv)
     import zmq
 
@@ -155,35 +191,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(_row(planner, "in process, no socket",
                          [_in_process(planner, points, min(args.duration, 10.0))],
                          args.duration))  # fmt: skip
-        process = subprocess.Popen(
-            [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
-             planner, "--bind", "tcp://127.0.0.1:*"],
-            stdout=subprocess.PIPE, text=True,
-        )  # fmt: skip
-        try:
-            endpoint = process.stdout.readline().split()[3]
-            single: dict = {}
-            _drive(zmq, endpoint, points, args.rate, args.duration, single,
-                   rss_probe=lambda pid=process.pid: _rss_mb(pid))  # fmt: skip
-            rows.append(_row(planner, f"1 x {args.rate:g} Hz", [single], args.duration))
-            runs = [{} for _ in range(args.clients)]
-            threads = [
-                threading.Thread(
-                    target=_drive,
-                    args=(zmq, endpoint, points, args.client_rate, args.duration, run),
-                )
-                for run in runs
-            ]
-            for thread in threads:
-                thread.start()
-            for thread in threads:
-                thread.join()
-            rows.append(
-                _row(planner, f"{args.clients} x {args.client_rate:g} Hz", runs, args.duration)
-            )
-        finally:
-            process.terminate()
-            process.wait(30)
+        for busy_ms in args.busy_poll_ms.split(","):
+            rows += _served_rows(zmq, planner, busy_ms, points, args)
     print(
         f"contiplan serve on loopback, sim3 Path3 repeated, {args.duration:g} s a run, "
         f"{os.cpu_count()} CPUs (client and server on one machine)\n"

@@ -356,7 +356,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     server = Server(
         **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
         allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
-        target_period_s=args.target_period,
+        target_period_s=args.target_period, busy_poll_s=args.busy_poll_ms / 1000.0,
     )  # fmt: skip
 
     def announce(endpoint: str) -> None:
@@ -539,6 +539,10 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
     serve.add_argument("--cycle", type=float, default=0.001, help="set-point cycle in s (0.001)")
     serve.add_argument("--target-period", type=float, help="s between a client's steps")
+    serve.add_argument(
+        "--busy-poll-ms", type=float, default=0.0,
+        help="after each request, poll without sleeping this long (ms): lower latency, a busy core",
+    )  # fmt: skip
     serve.set_defaults(func=_cmd_serve)
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper")

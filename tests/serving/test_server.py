@@ -53,11 +53,13 @@ def _ask(socket, payload: bytes, timeout_ms: int = 5000) -> dict:
     return json.loads(socket.recv())
 
 
-@pytest.mark.parametrize("planner", ["pahf", "pahf-refine"])
-def test_a_socket_session_gives_the_offline_track(planner):
+@pytest.mark.parametrize("planner, busy_poll_s", [("pahf", 0.0), ("pahf-refine", 0.0),
+                                                  ("pahf", 0.002)])  # fmt: skip
+def test_a_socket_session_gives_the_offline_track(planner, busy_poll_s):
     """Path3 through the socket (step by step, then step_many after a reset) gives exactly the
-    configurations of an offline ``track`` of the same points (JSON floats round-trip)."""
-    server, thread = _start(planner=planner)
+    configurations of an offline ``track`` of the same points (JSON floats round-trip), with
+    the server sleeping in its poll or busy-polling after each request."""
+    server, thread = _start(planner=planner, busy_poll_s=busy_poll_s)
     try:
         robot = server._session_options["robot"]
         path = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0)
@@ -325,6 +327,12 @@ def test_setpoints_over_the_socket():
         (["serve", "--robot", "sim3", "--cycle", "-1"], "cycle_s"),
         (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--idle-timeout", "0"],
          "idle timeout"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", "-1"],
+         "busy poll"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", "nan"],
+         "busy poll"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", "5e3"],
+         "busy poll"),
         (["view", "--live"], "needs --robot"),
         (["view"], "needs result file"),
         (["view", "--live", "--robot", "sim3", "r.json"], "no result files"),

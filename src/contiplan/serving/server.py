@@ -137,6 +137,10 @@ class _Client:
         return None
 
 
+# Longest busy-poll window, s (it keeps a core busy: a second is already a lot).
+MAX_BUSY_POLL_S = 1.0
+
+
 class Server:
     """The steering server.
 
@@ -154,6 +158,11 @@ class Server:
         curve: CURVE keys: every connection is then encrypted and authenticated.
         cycle_s: Controller cycle of the sessions' online set-points, s.
         target_period_s: Time between a client's steps for the set-points, s, or None.
+        busy_poll_s: After each request, poll the socket without sleeping for this long (s,
+            >= 0; default 0, always sleep in the poll). A request that arrives within it is
+            taken at once instead of after the kernel wakes the server, which cuts the round
+            trip of a fast controller loop at the cost of one core kept busy while it lasts
+            (docs/serving.md#latency).
 
     Attributes:
         endpoint: The bound endpoint, once serving.
@@ -174,8 +183,14 @@ class Server:
         curve: CurveKeys | None = None,
         cycle_s: float = 0.001,
         target_period_s: float | None = None,
+        busy_poll_s: float = 0.0,
     ) -> None:
         self.bind = check_bind(bind, allow_remote, curve)
+        if not (isinstance(busy_poll_s, int | float) and 0 <= busy_poll_s <= MAX_BUSY_POLL_S):
+            raise InvalidInputError(
+                f"busy poll must be 0 to {MAX_BUSY_POLL_S:g} s, got {busy_poll_s!r}"
+            )
+        self.busy_poll_s = float(busy_poll_s)
         if not (isinstance(idle_timeout_s, int | float) and 0 < idle_timeout_s < float("inf")):
             raise InvalidInputError(
                 f"idle timeout must be a positive number of s, got {idle_timeout_s!r}"
@@ -298,9 +313,12 @@ class Server:
             poller = zmq.Poller()
             poller.register(socket, zmq.POLLIN)
             next_expiry = time.monotonic() + 1.0
+            busy_until = 0.0
             while not self._stopping.is_set():
-                if poller.poll(poll_ms):
+                # within the busy-poll window after a request, poll without sleeping
+                if poller.poll(0 if time.monotonic() < busy_until else poll_ms):
                     self._drain(socket, zmq)
+                    busy_until = time.monotonic() + self.busy_poll_s
                 if time.monotonic() >= next_expiry:
                     self.expire()
                     next_expiry = time.monotonic() + min(1.0, self.idle_timeout_s / 4)
