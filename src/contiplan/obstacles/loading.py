@@ -70,6 +70,7 @@ from contiplan.obstacles.scene import (
     Box,
     Capsule,
     Mesh,
+    MeshSource,
     Obstacle,
     PointCloud,
     Scene,
@@ -155,14 +156,16 @@ def load_mesh(
     triangles = triangles * scale_value + offset
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
-    index = _cached_index(path, content, scale_value, offset, triangles, cache)
+    digest = hashlib.sha256(content).hexdigest()
+    index = _cached_index(path, digest, scale_value, offset, triangles, cache)
+    source = MeshSource(str(path.resolve()), scale_value, tuple(float(v) for v in offset), digest)
     if solid and not index.closed:
         raise SceneError(
             f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
             "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
         )
     return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
-                index=index)  # fmt: skip
+                index=index, source=source)  # fmt: skip
 
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
@@ -181,13 +184,13 @@ def _binary_stl(content: bytes) -> np.ndarray | None:
 
 
 def _cached_index(
-    path: Path, content: bytes, scale: float, offset: np.ndarray, triangles: np.ndarray,
+    path: Path, digest: str, scale: float, offset: np.ndarray, triangles: np.ndarray,
     cache: bool,
 ) -> MeshIndex:  # fmt: skip
-    """The mesh's index from its cache when that was made for these bytes and options, else
-    built (and cached when the folder is writable)."""
+    """The mesh's index from its cache when that was made for these bytes (their SHA-256
+    ``digest``) and options, else built (and cached when the folder is writable)."""
     key = (
-        f"sha256={hashlib.sha256(content).hexdigest()} scale={scale!r} "
+        f"sha256={digest} scale={scale!r} "
         f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
     )
     where = cache_path(path)
@@ -316,13 +319,16 @@ def _transform(label: str, scale: object, translate: object) -> tuple[float, np.
     return scale_value, check_point(translate, f"{label}: translate")
 
 
-def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene") -> Scene:
+def scene_from_dict(
+    data: dict, base_dir: str | Path = ".", name: str = "scene", file: str | None = None
+) -> Scene:
     """Build a scene from parsed TOML data (see the module docstring for the layout).
 
     Args:
         data: The parsed tables.
         base_dir: Folder that relative mesh paths are resolved against.
         name: Default scene name.
+        file: The scene file's absolute path, recorded in the scene (``Scene.file``).
 
     Raises:
         SceneError: Unknown tables or keys, missing keys, invalid sizes.
@@ -395,7 +401,7 @@ def scene_from_dict(data: dict, base_dir: str | Path = ".", name: str = "scene")
                     )
             except SceneError as exc:
                 raise SceneError(f"{where}: {exc}") from None
-    return Scene(tuple(obstacles), data["safe_distance"], str(data.get("name", name)))
+    return Scene(tuple(obstacles), data["safe_distance"], str(data.get("name", name)), file)
 
 
 def load_scene(spec: str | Path | Scene) -> Scene:
@@ -416,7 +422,7 @@ def load_scene(spec: str | Path | Scene) -> Scene:
     except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise FileFormatError(f"scene file {path} is not valid TOML: {exc}") from None
     try:
-        return scene_from_dict(data, path.parent, path.stem)
+        return scene_from_dict(data, path.parent, path.stem, str(path.resolve()))
     except SceneError as exc:
         raise SceneError(f"scene file {path}: {exc}") from None
 

@@ -156,6 +156,22 @@ class Box:
         return self.center - self.size / 2, self.center + self.size / 2
 
 
+class MeshSource(NamedTuple):
+    """Where a mesh was read from, so that a drawing can read it again.
+
+    Attributes:
+        file: The mesh file's absolute path.
+        scale: Factor applied to the file's vertices first.
+        translate: Offset (3,) added after scaling, mm.
+        sha256: SHA-256 of the file's bytes (hex), to tell a changed file.
+    """
+
+    file: str
+    scale: float
+    translate: tuple[float, float, float]
+    sha256: str
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     """A triangle mesh: a solid when closed (watertight), else a thin shell.
@@ -169,12 +185,15 @@ class Mesh:
         solid: Whether points can be inside (closed mesh); clearance is then signed.
         name: Label used in messages (the file name when loaded).
         index: The spatial index; degenerate triangles are left out of it and counted.
+        source: The file it was read from (set by
+            :func:`contiplan.obstacles.loading.load_mesh`), else None.
     """
 
     triangles: np.ndarray
     solid: bool = True
     name: str = "mesh"
     index: MeshIndex | None = field(default=None, repr=False)
+    source: MeshSource | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -308,11 +327,13 @@ class Scene:
         obstacles: The obstacles, in file order.
         safe_distance: Clearance (mm, >= 0) below which a control point is pushed away.
         name: A label for reports (the file stem when loaded).
+        file: The scene file's absolute path when loaded from one, else None.
     """
 
     obstacles: tuple[Obstacle, ...] = ()
     safe_distance: float = 5.0
     name: str = "scene"
+    file: str | None = None
     arrays: SceneArrays = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -339,11 +360,15 @@ class Scene:
         return f"{kind} '{obstacle.name}' (#{index + 1})"
 
     def to_dict(self) -> dict:
-        """JSON-ready scene as in docs/conventions.md#scene-file: ``safe_distance``, ``name`` and
-        ``sphere`` / ``capsule`` / ``box`` lists; meshes are listed by name, triangle count, solid
-        flag and the number of degenerate triangles left out of the index.
+        """JSON-ready scene as in docs/conventions.md#scene-file: ``safe_distance``, ``name``,
+        ``file`` (when loaded from one) and ``sphere`` / ``capsule`` / ``box`` lists; meshes are
+        listed by name, triangle count, solid flag, the number of degenerate triangles left out
+        of the index and, when read from a file, its ``file``, ``scale``, ``translate`` and
+        ``sha256``.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}
+        if self.file is not None:
+            data["file"] = self.file
         for obstacle in self.obstacles:
             if isinstance(obstacle, Sphere):
                 entry = {"center": obstacle.center.tolist(), "radius": obstacle.radius}
@@ -357,6 +382,9 @@ class Scene:
             else:
                 entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid,
                          "degenerate": obstacle.index.degenerate}  # fmt: skip
+                if obstacle.source is not None:
+                    entry |= obstacle.source._asdict()
+                    entry["translate"] = list(obstacle.source.translate)
             entry["name"] = obstacle.name
             data.setdefault(type(obstacle).__name__.lower(), []).append(entry)
         return data

@@ -23,7 +23,7 @@ from contiplan.io import atomic_write_bytes, check_output_file
 from contiplan.viz._deps import check_dpi, new_figure
 from contiplan.viz.geometry import deviation_ribbon, shape_mesh, shape_outline_xy
 from contiplan.viz.run import RunData
-from contiplan.viz.shapes import shapes_bounds
+from contiplan.viz.shapes import FIGURE_TRIANGLES, shapes_bounds
 
 # Segment i of the final posture is drawn in SEGMENT_COLORS[i % len]; the blue of the deviation
 # region (as in the paper's Fig. 7) is kept out of this palette so the two never look alike.
@@ -123,7 +123,7 @@ def draw_3d(
         )  # fmt: skip
         ax.add_collection3d(collection)
     for shape in run.obstacles:
-        vertices, faces = shape_mesh(shape)
+        vertices, faces = shape_mesh(shape, FIGURE_TRIANGLES)
         ax.add_collection3d(
             Poly3DCollection(
                 vertices[faces], facecolor=OBSTACLE_COLOR, edgecolor="none", alpha=0.3,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from contiplan.paths.polyline import nearest_points
-from contiplan.viz.shapes import Box, Capsule, Shape, Sphere
+from contiplan.viz.shapes import BROWSER_TRIANGLES, Box, Capsule, MeshShape, Shape, Sphere
 
 Mesh = tuple[np.ndarray, np.ndarray]
 
@@ -138,8 +138,11 @@ def merge_meshes(meshes: list[Mesh]) -> Mesh:
     return np.vstack(vertices), np.vstack(faces).astype(np.int32)
 
 
-def shape_mesh(shape: Shape) -> Mesh:
-    """Triangle mesh of an obstacle primitive (a capsule as a tube with two spheres)."""
+def shape_mesh(shape: Shape, max_triangles: int = BROWSER_TRIANGLES) -> Mesh:
+    """Triangle mesh of an obstacle (a capsule as a tube with two spheres; a mesh decimated to
+    at most ``max_triangles``, see :func:`contiplan.viz.shapes.decimate`)."""
+    if isinstance(shape, MeshShape):
+        return shape.drawn(max_triangles)
     if isinstance(shape, Sphere):
         return sphere_mesh(shape.center, shape.radius)
     if isinstance(shape, Capsule):

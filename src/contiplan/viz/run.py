@@ -11,6 +11,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -210,8 +211,13 @@ class RunData:
         return value if math.isfinite(value) else None
 
 
-def run_from_dict(data: Mapping[str, Any], source: str = "result") -> RunData:
+def run_from_dict(
+    data: Mapping[str, Any], source: str = "result", base_dir: str | os.PathLike = "."
+) -> RunData:
     """A :class:`RunData` from a ``contiplan.track/1`` object (as :func:`contiplan.io.read_result`).
+
+    A relative mesh ``file`` in its scene is read from ``base_dir`` (the result file's folder
+    for :func:`load_run`); the files ``track`` writes name absolute paths.
 
     Raises:
         FileFormatError: Wrong format, missing fields or inconsistent shapes.
@@ -254,7 +260,7 @@ def run_from_dict(data: Mapping[str, Any], source: str = "result") -> RunData:
         stop=result_stop(data, source),
         clearance_mm=clearance,
         min_clearance_mm=_optional_float(data.get("min_clearance_mm")),
-        obstacles=shapes_from_scene(scene),
+        obstacles=shapes_from_scene(scene, base_dir),
         safe_distance_mm=safe_distance_from_scene(scene),
         source=source,
     )
@@ -262,7 +268,7 @@ def run_from_dict(data: Mapping[str, Any], source: str = "result") -> RunData:
 
 def load_run(path: str | os.PathLike) -> RunData:
     """Read a result file into a :class:`RunData` (FileFormatError for anything else)."""
-    return run_from_dict(read_result(path), source=str(path))
+    return run_from_dict(read_result(path), source=str(path), base_dir=Path(path).parent)
 
 
 def run_from_result(result: TrackResult, label: str = "") -> RunData:

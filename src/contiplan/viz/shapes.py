@@ -1,26 +1,76 @@
-"""Obstacle primitives for the drawings, read from the ``scene`` entry of a result file.
+"""Obstacles for the drawings, read from the ``scene`` entry of a result file.
 
 The viewer and the figures draw a plain tuple of the obstacle layer's own primitives
 (:class:`contiplan.obstacles.scene.Sphere`, ``Capsule``, ``Box``: one model, one set of
-validators); :func:`shapes_from_scene` builds it from the ``scene`` entry a result file may
-carry (docs/conventions.md#scene-file: ``[[sphere]]`` with ``center``, ``radius``;
-``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with ``center``, ``size``), so
-hooking up another source of obstacles means producing that list (``Scene.obstacles`` less its
-meshes). Lengths in mm.
+validators) and of :class:`MeshShape`; :func:`shapes_from_scene` builds it from the ``scene``
+entry a result file may carry (docs/conventions.md#scene-file: ``[[sphere]]`` with ``center``,
+``radius``; ``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with ``center``, ``size``;
+``[[mesh]]`` with ``file``, ``scale``, ``translate``, ``sha256``), so hooking up another source
+of obstacles means producing that list. A mesh is read again from its file (through
+:func:`contiplan.obstacles.loading.load_mesh`) and decimated for drawing; a mesh whose file is
+missing, changed (another SHA-256) or not named (files written before the field existed) is
+left out with one notice on stderr, never failing the drawing. Lengths in mm.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contiplan.errors import FileFormatError, SceneError
+from contiplan.errors import ContiplanError, FileFormatError, SceneError
 from contiplan.obstacles.scene import Box, Capsule, Primitive, Sphere
 
-Shape = Primitive
+# Triangles kept for drawing a mesh: the browser viewer draws up to BROWSER_TRIANGLES,
+# matplotlib (which sorts and draws every polygon on the CPU) up to FIGURE_TRIANGLES.
+BROWSER_TRIANGLES = 20_000
+FIGURE_TRIANGLES = 5_000
+
+
+@dataclass(frozen=True, eq=False)
+class MeshShape:
+    """A mesh obstacle as drawn: an indexed triangle mesh, decimated when it was large.
+
+    Attributes:
+        vertices: Vertex positions, shape (v, 3), mm.
+        faces: Vertex indices of each triangle, shape (f, 3).
+        name: Label.
+        triangles: Triangle count of the mesh file (before decimation).
+        lower: Lower corner (3,) of the full mesh's bounding box, mm.
+        upper: Upper corner (3,) of the full mesh's bounding box, mm.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str
+    triangles: int
+    lower: np.ndarray
+    upper: np.ndarray
+    _drawn: dict[int, tuple[np.ndarray, np.ndarray]] = field(
+        default_factory=dict, init=False, repr=False
+    )
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)`` of the full mesh, each (3,), mm."""
+        return self.lower, self.upper
+
+    def drawn(self, max_triangles: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(vertices (v, 3) mm, faces (f, 3))`` with at most ``max_triangles`` triangles
+        (:func:`decimate`), computed once per budget (an animation draws it every frame)."""
+        if max_triangles not in self._drawn:
+            vertices, faces, _ = decimate(self.vertices, self.faces, max_triangles)
+            self._drawn[max_triangles] = vertices, faces.astype(np.int32)
+        return self._drawn[max_triangles]
+
+
+Shape = Sphere | Capsule | Box | MeshShape
 
 _BUILDERS = {
     "sphere": lambda t: Sphere(t["center"], t["radius"], str(t.get("name", "sphere"))),
@@ -29,12 +79,109 @@ _BUILDERS = {
 }
 # Plural table names are accepted too, as a JSON writer may name its lists.
 _ALIASES = {"sphere": "sphere", "spheres": "sphere", "capsule": "capsule", "capsules": "capsule"}
-_ALIASES |= {"box": "box", "boxes": "box"}
+_ALIASES |= {"box": "box", "boxes": "box", "mesh": "mesh", "meshes": "mesh"}
 
 
-def _shape_from_table(kind: str, table: object) -> Shape:
+def decimate(
+    vertices: np.ndarray, faces: np.ndarray, max_triangles: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """At most ``max_triangles`` triangles of a mesh, by vertex clustering.
+
+    The bounding box is cut into cubic cells, ``n`` along its longest edge; the vertices in a
+    cell merge into their mean, triangles whose corners fall in fewer than three cells vanish,
+    and repeated triangles are dropped. ``n`` starts at ``ceil(sqrt(max_triangles))`` and
+    shrinks (by the square root of the excess, a surface's triangle count growing as ``n**2``,
+    and by at least one) until the count fits. Every kept vertex lies in a cell of the vertices
+    it replaces, so the box shrinks by less than a cell on each side, unless a whole part
+    smaller than a cell collapses.
+
+    Args:
+        vertices: Shape (v, 3), mm.
+        faces: Shape (f, 3), vertex indices.
+        max_triangles: Most triangles kept (>= 1).
+
+    Returns:
+        ``(vertices, faces, cell)``: the mesh unchanged with cell 0 when it has at most
+        ``max_triangles`` triangles, else the clustered mesh (only referenced vertices) and
+        the cell edge, mm.
+    """
+    vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) <= max_triangles:
+        return vertices, faces, 0.0
+    lower = vertices.min(axis=0)
+    extent = float((vertices.max(axis=0) - lower).max()) or 1.0
+    cells = math.ceil(math.sqrt(max_triangles))
+    while True:
+        cell = extent / cells
+        keys = np.minimum(np.floor((vertices - lower) / cell), cells - 1).astype(np.int64)
+        _, cluster = np.unique(keys, axis=0, return_inverse=True)
+        cluster = cluster.reshape(-1)
+        merged = cluster[faces]
+        distinct = (
+            (merged[:, 0] != merged[:, 1])
+            & (merged[:, 1] != merged[:, 2])
+            & (merged[:, 0] != merged[:, 2])
+        )
+        merged = merged[distinct]
+        _, first = np.unique(np.sort(merged, axis=1), axis=0, return_index=True)
+        merged = merged[np.sort(first)]
+        if len(merged) <= max_triangles or cells == 1:
+            break
+        cells = min(cells - 1, max(1, int(cells * math.sqrt(max_triangles / len(merged)))))
+    counts = np.bincount(cluster)
+    means = np.stack(
+        [np.bincount(cluster, vertices[:, axis]) / np.maximum(counts, 1) for axis in range(3)], -1
+    )
+    used, new_faces = np.unique(merged, return_inverse=True)
+    return means[used], new_faces.reshape(-1, 3), cell
+
+
+def mesh_shape(entry: Mapping[str, Any], base_dir: str | os.PathLike = ".") -> MeshShape | None:
+    """The mesh a result file's ``[[mesh]]`` entry names, read and decimated for drawing.
+
+    The entry's ``file`` (absolute, or relative to ``base_dir``) is read with
+    :func:`contiplan.obstacles.loading.load_mesh` with its ``scale`` and ``translate``; it is
+    drawn only when its SHA-256 equals the entry's ``sha256``. Otherwise (no ``file``, a file
+    that is missing, unreadable or changed, trimesh missing) one notice goes to stderr.
+
+    Returns:
+        The mesh, decimated to :data:`BROWSER_TRIANGLES`, or None when it is left out.
+    """
+    from contiplan.obstacles.loading import load_mesh
+
+    name = str(entry.get("name", "mesh"))
+    file = entry.get("file")
+    if not isinstance(file, str):
+        return _left_out(name, "the result file does not name its file (written before meshes "
+                         "were drawn)")  # fmt: skip
+    path = Path(base_dir) / file  # an absolute file stays as it is
+    try:
+        mesh = load_mesh(path, entry.get("scale", 1.0), entry.get("translate", (0.0, 0.0, 0.0)),
+                         name, solid=False)  # fmt: skip
+    except ContiplanError as exc:
+        return _left_out(name, str(exc))
+    expected = entry.get("sha256")
+    if mesh.source is not None and expected is not None and mesh.source.sha256 != expected:
+        return _left_out(name, f"{path} changed since the run (SHA-256 {mesh.source.sha256[:12]}"
+                         f"..., the result file names {str(expected)[:12]}...)")  # fmt: skip
+    flat = mesh.triangles.reshape(-1, 3)
+    vertices, faces = np.unique(flat, axis=0, return_inverse=True)
+    vertices, faces, _ = decimate(vertices, faces.reshape(-1, 3), BROWSER_TRIANGLES)
+    lower, upper = mesh.bounds
+    return MeshShape(vertices, faces, name, len(mesh.triangles), lower, upper)
+
+
+def _left_out(name: str, why: str) -> None:
+    print(f"contiplan: mesh {name!r} is not drawn: {why}", file=sys.stderr)
+    return None
+
+
+def _shape_from_table(kind: str, table: object, base_dir: str | os.PathLike) -> Shape | None:
     if not isinstance(table, Mapping):
         raise FileFormatError(f"scene {kind} entry must be a table, got {table!r}")
+    if kind == "mesh":
+        return mesh_shape(table, base_dir)
     try:
         return _BUILDERS[kind](table)
     except KeyError as exc:
@@ -43,22 +190,24 @@ def _shape_from_table(kind: str, table: object) -> Shape:
         raise FileFormatError(f"scene {kind} entry: {exc}") from None
 
 
-def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
-    """Obstacle primitives from a scene description.
+def shapes_from_scene(scene: object, base_dir: str | os.PathLike = ".") -> tuple[Shape, ...]:
+    """Obstacles to draw from a scene description.
 
-    Accepted layouts: the scene file's tables, ``{"sphere": [...], "capsule": [...], "box": [...]}``
-    (plural names too), or a list of entries each with a ``"type"`` (or ``"kind"``) key.
-    Unknown top-level keys (``safe_distance``, a name) are ignored.
+    Accepted layouts: the scene file's tables, ``{"sphere": [...], "capsule": [...], "box": [...],
+    "mesh": [...]}`` (plural names too), or a list of entries each with a ``"type"`` (or
+    ``"kind"``) key. Unknown top-level keys (``safe_distance``, a name) are ignored. Meshes are
+    read as :func:`mesh_shape` says (relative files against ``base_dir``); one that cannot be
+    drawn is left out.
 
     Raises:
         FileFormatError: An entry is malformed.
     """
     if scene is None:
         return ()
-    shapes: list[Shape] = []
+    shapes: list[Shape | None] = []
     if isinstance(scene, Mapping):
         if "obstacles" in scene:
-            return shapes_from_scene(scene["obstacles"])
+            return shapes_from_scene(scene["obstacles"], base_dir)
         for key, tables in scene.items():
             kind = _ALIASES.get(str(key))
             if kind is None:
@@ -67,8 +216,8 @@ def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
                 tables = [tables]
             if not isinstance(tables, Sequence):
                 raise FileFormatError(f"scene {key!r} must be a list of tables")
-            shapes.extend(_shape_from_table(kind, t) for t in tables)
-        return tuple(shapes)
+            shapes.extend(_shape_from_table(kind, t, base_dir) for t in tables)
+        return tuple(s for s in shapes if s is not None)
     if isinstance(scene, Sequence) and not isinstance(scene, str):
         for entry in scene:
             if not isinstance(entry, Mapping):
@@ -77,10 +226,10 @@ def shapes_from_scene(scene: object) -> tuple[Shape, ...]:
             if kind is None:
                 raise FileFormatError(
                     f"scene entry of unknown type {entry.get('type', entry.get('kind'))!r}"
-                    " (known: sphere, capsule, box)"
+                    " (known: sphere, capsule, box, mesh)"
                 )
-            shapes.append(_shape_from_table(kind, entry))
-        return tuple(shapes)
+            shapes.append(_shape_from_table(kind, entry, base_dir))
+        return tuple(s for s in shapes if s is not None)
     raise FileFormatError(f"a scene must be a table or a list, got {type(scene).__name__}")
 
 
@@ -100,8 +249,9 @@ def shapes_bounds(shapes: Sequence[Shape]) -> tuple[np.ndarray, np.ndarray] | No
     return np.min(lowers, axis=0), np.max(uppers, axis=0)
 
 
-def shape_to_dict(shape: Shape) -> dict[str, Any]:
-    """JSON-ready entry with a ``type`` key (the list layout of :func:`shapes_from_scene`)."""
+def shape_to_dict(shape: Primitive) -> dict[str, Any]:
+    """JSON-ready entry of a primitive with a ``type`` key (the list layout of
+    :func:`shapes_from_scene`)."""
     if isinstance(shape, Sphere):
         return {"type": "sphere", "center": shape.center.tolist(), "radius": shape.radius}
     if isinstance(shape, Capsule):

@@ -167,14 +167,19 @@ def stage(server: Any, lower: np.ndarray, upper: np.ndarray) -> None:
     server.initial_camera.up = (0.0, 0.0, 1.0)
 
 
-def draw_obstacles(server: Any, prefix: str, shapes: Sequence[Any], offset: np.ndarray) -> None:
-    """Draw obstacle primitives, translucent grey, as nodes ``{prefix}/obstacle{o}``."""
+def draw_obstacles(
+    server: Any, prefix: str, shapes: Sequence[Any], offset: np.ndarray
+) -> dict[str, Any]:
+    """Draw obstacles (primitives and meshes), translucent grey, as nodes
+    ``{prefix}/obstacle{o}``; returns their handles by node name."""
+    handles = {}
     for o, shape in enumerate(shapes):
         vertices, faces = shape_mesh(shape)
-        server.scene.add_mesh_simple(
+        handles[f"{prefix}/obstacle{o}"] = server.scene.add_mesh_simple(
             f"{prefix}/obstacle{o}", (vertices + offset) * SCENE_UNITS_PER_MM, faces,
             color=_OBSTACLE_COLOR, opacity=0.45, side="double",
         )  # fmt: skip
+    return handles
 
 
 def run_offsets(runs: Sequence[RunData], gap_mm: float = 40.0) -> np.ndarray:
@@ -377,7 +382,7 @@ class Viewer(BrowserPage):
                 f"{prefix}/path", (pairs + offset) * scale, colors=_PATH_COLOR, thickness=2.0,
                 thickness_units="screen",
             )  # fmt: skip
-            draw_obstacles(server, prefix, run.obstacles, offset)
+            self._handles |= draw_obstacles(server, prefix, run.obstacles, offset)
             # Labels above each run, every other one higher, so neighbours' names never overlap.
             run_lower, run_upper = scene_bounds([run])
             middle = (run_lower[:2] + run_upper[:2]) / 2 + offset[:2]
