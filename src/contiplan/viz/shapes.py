@@ -115,7 +115,9 @@ def decimate(
     while True:
         cell = extent / cells
         keys = np.minimum(np.floor((vertices - lower) / cell), cells - 1).astype(np.int64)
-        _, cluster = np.unique(keys, axis=0, return_inverse=True)
+        # one integer per cell: a 1-D unique is far faster than unique rows
+        _, cluster = np.unique((keys[:, 0] * cells + keys[:, 1]) * cells + keys[:, 2],
+                               return_inverse=True)  # fmt: skip
         cluster = cluster.reshape(-1)
         merged = cluster[faces]
         distinct = (
@@ -165,8 +167,10 @@ def mesh_shape(entry: Mapping[str, Any], base_dir: str | os.PathLike = ".") -> M
     if mesh.source is not None and expected is not None and mesh.source.sha256 != expected:
         return _left_out(name, f"{path} changed since the run (SHA-256 {mesh.source.sha256[:12]}"
                          f"..., the result file names {str(expected)[:12]}...)")  # fmt: skip
-    flat = mesh.triangles.reshape(-1, 3)
-    vertices, faces = np.unique(flat, axis=0, return_inverse=True)
+    vertices = mesh.triangles.reshape(-1, 3)
+    faces = np.arange(len(vertices)).reshape(-1, 3)
+    if len(faces) <= BROWSER_TRIANGLES:  # shared corners once (decimating merges them anyway)
+        vertices, faces = np.unique(vertices, axis=0, return_inverse=True)
     vertices, faces, _ = decimate(vertices, faces.reshape(-1, 3), BROWSER_TRIANGLES)
     lower, upper = mesh.bounds
     return MeshShape(vertices, faces, name, len(mesh.triangles), lower, upper)
