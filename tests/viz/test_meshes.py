@@ -174,3 +174,20 @@ def test_relative_mesh_file_is_read_from_the_given_folder(mesh_result):
     (shape,) = shapes_from_scene({"mesh": [entry]}, mesh_result.parent)
     assert shape.triangles == 12
     np.testing.assert_allclose(shape.bounds[1], [-140.0, 10.0, 110.0], atol=1e-9)
+
+
+def test_plot_command_draws_the_mesh(mesh_result, tmp_path, capsys):
+    """``contiplan plot`` on the result: exit 0, no notice, and the picture differs from the
+    same result with its meshes left out (an old file) where the mesh lies."""
+    with_mesh, without = tmp_path / "with.png", tmp_path / "without.png"
+    assert main(["plot", str(mesh_result), "--out", str(with_mesh)]) == 0
+    assert capsys.readouterr().err == ""
+    data = json.loads(mesh_result.read_text())
+    for entry in data["scene"]["mesh"]:
+        entry.pop("file")
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(data), encoding="utf-8")
+    assert main(["plot", str(old), "--out", str(without)]) == 0
+    from matplotlib.image import imread
+
+    assert np.abs(imread(with_mesh) - imread(without)).sum() > 100
