@@ -9,9 +9,11 @@ from hypothesis import strategies as st
 
 from contiplan.kinematics.pcc import backbone_points
 from contiplan.obstacles.clearance import (
+    CLEARANCE_SAMPLES,
     body_clearance,
     body_clearances,
     clearance_profile,
+    keeps_clearance_kernel,
     point_distances,
 )
 from contiplan.obstacles.scene import Box, Capsule, Mesh, Scene, Sphere
@@ -158,3 +160,40 @@ def test_segment_radius_is_subtracted(sim3):
     """A point obstacle (radius 0) beside the straight body: clearance = distance - radius."""
     scene = Scene((Sphere([20.0, 0, 80], 0.0),))
     assert body_clearance(sim3, sim3.initial_config(), scene, 61) == pytest.approx(15.0)
+
+
+def test_bounded_clearance_check_decides_as_full_clearances(sim3):
+    """``keeps_clearance_kernel`` (bounded queries, the reference only when needed) decides as
+    the full per-sample clearances do: clearance(config) >= min(safe, clearance(reference)),
+    on random pairs of nearby configurations beside a sphere, a capsule, a box and a closed
+    mesh placed at the reference body's samples, with safe distances on both sides."""
+    trimesh = pytest.importorskip("trimesh")
+    rng = np.random.default_rng(7)
+    low = np.concatenate([sim3.length_min, np.full(3, -np.pi), np.zeros(3)])
+    high = np.concatenate([sim3.length_max, np.full(3, np.pi), np.full(3, 0.5 * np.pi)])
+    samples = np.empty((3 * CLEARANCE_SAMPLES, 3))
+    decisions, branches = set(), set()
+    for _ in range(150):
+        reference = rng.uniform(low, high)
+        config = reference + rng.normal(0.0, 2.0, 9) * (high - low) / 100
+        body = backbone_points(reference, CLEARANCE_SAMPLES)
+        anchors = body[rng.choice(len(body), 4)] + rng.normal(0.0, 1.0, (4, 3)) * 12.0
+        ball = trimesh.creation.icosphere(subdivisions=2, radius=6.0)
+        ball.apply_translation(anchors[3])
+        scene = Scene(
+            (
+                Sphere(anchors[0], 4.0),
+                Capsule(anchors[1], anchors[1] + rng.normal(0.0, 10.0, 3), 2.0),
+                Box(anchors[2], rng.uniform(2.0, 10.0, 3)),
+                Mesh(ball.triangles, solid=True),
+            )
+        )
+        safe = float(rng.uniform(-2.0, 10.0))
+        full = body_clearances(sim3, config, scene).min()
+        needed = min(safe, body_clearances(sim3, reference, scene).min())
+        keeps = keeps_clearance_kernel(config, reference, sim3.radius, CLEARANCE_SAMPLES,
+                                       *scene.arrays, safe, samples)  # fmt: skip
+        assert keeps == (full >= needed)
+        decisions.add(bool(keeps))
+        branches.add(bool(full >= safe))
+    assert decisions == {True, False} and branches == {True, False}

@@ -33,6 +33,8 @@ from contiplan.obstacles.scene import Scene
 CLEARANCE_SAMPLES = 50
 
 _TINY = 1e-12
+# far above the rounding of distances (~1e-13 mm), far below any clearance that matters
+_CAP_MARGIN_MM = 1e-6
 
 
 @njit(cache=True)
@@ -63,21 +65,27 @@ def winding_number_kernel(px, py, pz, triangles, start, end):
 
 @njit(cache=True)
 def _set(normal, x, y, z):
-    norm = np.sqrt(x * x + y * y + z * z)
-    if norm < _TINY:
-        normal[0], normal[1], normal[2] = 0.0, 0.0, 1.0
-    else:
-        normal[0], normal[1], normal[2] = x / norm, y / norm, z / norm
+    normal[0], normal[1], normal[2] = _unit(x, y, z)
 
 
 @njit(cache=True)
-def primitive_distance_kernel(px, py, pz, row, radius, normal):
-    """Signed distance (mm) of ``p`` to one packed primitive; writes the outward unit normal."""
+def _unit(x, y, z):
+    """``(x, y, z)`` normalised; +z for a zero vector."""
+    norm = np.sqrt(x * x + y * y + z * z)
+    if norm < _TINY:
+        return 0.0, 0.0, 1.0
+    return x / norm, y / norm, z / norm
+
+
+@njit(cache=True)
+def primitive_distance_kernel(px, py, pz, row, radius):
+    """Signed distance (mm) of ``p`` to one packed primitive and the outward unit normal:
+    ``(distance, nx, ny, nz)`` (scalars, so that the per-sample search allocates nothing)."""
     kind = int(row[0])
     if kind == 0:  # sphere
         dx, dy, dz = px - row[2], py - row[3], pz - row[4]
-        _set(normal, dx, dy, dz)
-        return np.sqrt(dx * dx + dy * dy + dz * dz) - radius
+        nx, ny, nz = _unit(dx, dy, dz)
+        return np.sqrt(dx * dx + dy * dy + dz * dz) - radius, nx, ny, nz
     if kind == 1:  # capsule
         ax, ay, az = row[2], row[3], row[4]
         ux, uy, uz = row[5] - ax, row[6] - ay, row[7] - az
@@ -87,24 +95,21 @@ def primitive_distance_kernel(px, py, pz, row, radius, normal):
             t = ((px - ax) * ux + (py - ay) * uy + (pz - az) * uz) / uu
             t = min(1.0, max(0.0, t))
         dx, dy, dz = px - ax - t * ux, py - ay - t * uy, pz - az - t * uz
-        _set(normal, dx, dy, dz)
-        return np.sqrt(dx * dx + dy * dy + dz * dz) - radius
+        nx, ny, nz = _unit(dx, dy, dz)
+        return np.sqrt(dx * dx + dy * dy + dz * dz) - radius, nx, ny, nz
     # box: row = [2, index, center (3), half size (3)]
     qx, qy, qz = px - row[2], py - row[3], pz - row[4]
     ex, ey, ez = abs(qx) - row[5], abs(qy) - row[6], abs(qz) - row[7]
     if ex > 0.0 or ey > 0.0 or ez > 0.0:
         ox, oy, oz = max(ex, 0.0), max(ey, 0.0), max(ez, 0.0)
-        _set(normal, np.copysign(ox, qx), np.copysign(oy, qy), np.copysign(oz, qz))
-        return np.sqrt(ox * ox + oy * oy + oz * oz)
+        nx, ny, nz = _unit(np.copysign(ox, qx), np.copysign(oy, qy), np.copysign(oz, qz))
+        return np.sqrt(ox * ox + oy * oy + oz * oz), nx, ny, nz
     # inside: the nearest face is the one with the largest (least negative) excess
     if ex >= ey and ex >= ez:
-        _set(normal, np.copysign(1.0, qx), 0.0, 0.0)
-        return ex
+        return ex, np.copysign(1.0, qx), 0.0, 0.0
     if ey >= ez:
-        _set(normal, 0.0, np.copysign(1.0, qy), 0.0)
-        return ey
-    _set(normal, 0.0, 0.0, np.copysign(1.0, qz))
-    return ez
+        return ey, 0.0, np.copysign(1.0, qy), 0.0
+    return ez, 0.0, 0.0, np.copysign(1.0, qz)
 
 
 @njit(cache=True)
@@ -141,7 +146,8 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
             triangles = bvh[BVH_TRIANGLES]
             inside = abs(winding_number_kernel(px, py, pz, triangles, start, end)) > 0.5
         if inside:
-            _set(normal, bx - px, by - py, bz - pz)
+            if -distance < bound:
+                _set(normal, bx - px, by - py, bz - pz)
             return -distance
     if distance - radius >= bound:
         return bound
@@ -158,19 +164,18 @@ def point_distance_kernel(px, py, pz, primitives, radii, bvh, meshes, bound, nor
     """
     best = bound
     best_index = -1
-    trial = np.empty(3)
     for k in range(primitives.shape[0]):
-        d = primitive_distance_kernel(px, py, pz, primitives[k], radii[k], trial)
+        d, nx, ny, nz = primitive_distance_kernel(px, py, pz, primitives[k], radii[k])
         if d < best:
             best = d
             best_index = int(primitives[k, 1])
-            normal[0], normal[1], normal[2] = trial[0], trial[1], trial[2]
+            normal[0], normal[1], normal[2] = nx, ny, nz
     for k in range(meshes.shape[0]):
-        d = mesh_distance_kernel(px, py, pz, bvh, meshes[k], best, trial)
+        # writes ``normal`` only when it returns a distance below ``best``
+        d = mesh_distance_kernel(px, py, pz, bvh, meshes[k], best, normal)
         if d < best:
             best = d
             best_index = int(meshes[k, 0])
-            normal[0], normal[1], normal[2] = trial[0], trial[1], trial[2]
     return best, best_index
 
 
@@ -221,10 +226,35 @@ def min_clearance_kernel(config, segment_radii, samples_per_segment, primitives,
     smallest = cap
     for s in range(n * m):
         r = segment_radii[s // m]
-        d, _ = point_distance_kernel(samples[s, 0], samples[s, 1], samples[s, 2], primitives,
+        d, k = point_distance_kernel(samples[s, 0], samples[s, 1], samples[s, 2], primitives,
                                      radii, bvh, meshes, smallest + r, normal)  # fmt: skip
-        smallest = min(smallest, d - r)
+        if k >= 0:  # else d is the bound, and (smallest + r) - r may round below smallest
+            smallest = min(smallest, d - r)
     return smallest
+
+
+@njit(cache=True)
+def keeps_clearance_kernel(config, reference, segment_radii, samples_per_segment, primitives,
+                           radii, bvh, meshes, safe, samples):  # fmt: skip
+    """Whether the body at ``config`` (3n,) has a clearance of at least the smaller of ``safe``
+    (mm) and the body's clearance at ``reference`` (3n,), as the full per-sample clearances
+    (:func:`body_clearance_kernel`) of both would tell, with bounded queries only:
+    ``config``'s capped at ``safe`` first (most often enough), then, only when it is below,
+    ``reference``'s capped at it.
+
+    ``samples`` (n*m, 3) is scratch space for the backbone.
+    """
+    # The caps are raised by _CAP_MARGIN_MM so that a sample exactly at the cap is still found
+    # through the rounding of ``cap + radius``; the minimum found is exact either way.
+    clearance = min_clearance_kernel(config, segment_radii, samples_per_segment, primitives,
+                                     radii, bvh, meshes, safe + _CAP_MARGIN_MM,
+                                     samples)  # fmt: skip
+    if clearance >= safe:
+        return True
+    # below safe: kept iff the reference is no clearer
+    return min_clearance_kernel(reference, segment_radii, samples_per_segment, primitives,
+                                radii, bvh, meshes, clearance + _CAP_MARGIN_MM,
+                                samples) <= clearance  # fmt: skip
 
 
 def point_distances(scene: Scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

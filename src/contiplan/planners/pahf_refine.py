@@ -30,6 +30,7 @@ from contiplan.kinematics.limits import Limits
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.kinematics.robot import Robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT
+from contiplan.obstacles.clearance import CLEARANCE_SAMPLES, keeps_clearance_kernel
 from contiplan.planners._refine_kernels import (
     RefineOptions,
     explore_direction_count,
@@ -182,6 +183,8 @@ class PAHFRefine(PAHF):
         self.iterations_: list[int] = []
         self.explored_: list[bool] = []
         self._explore_next = 0
+        # backbone scratch of the clearance check, allocated once
+        self._clearance_samples = np.empty((n * CLEARANCE_SAMPLES, 3))
 
     def __getstate__(self) -> dict[str, Any]:
         # copy.deepcopy and pickle: the compiled work record is rebuilt from the arrays.
@@ -270,11 +273,10 @@ class PAHFRefine(PAHF):
 
     def _keeps_clearance(self, config: np.ndarray, warm_config: np.ndarray) -> bool:
         """Whether ``config`` is at least as clear of the scene as required (see ``scene``)."""
-        from contiplan.obstacles.clearance import body_clearance
-
         if np.array_equal(config, warm_config):
             return True
         scene = self.scene
-        # capped: obstacles farther than the clearance needed are not searched
-        needed = body_clearance(self.robot, warm_config, scene, cap=scene.safe_distance)
-        return body_clearance(self.robot, config, scene, cap=needed) >= needed
+        return keeps_clearance_kernel(
+            config, warm_config, self.robot.radius, CLEARANCE_SAMPLES, *scene.arrays,
+            scene.safe_distance, self._clearance_samples,
+        )  # fmt: skip
