@@ -49,6 +49,7 @@ INPUT_LIMITS: dict[str, int] = {
     "dataset chunk": 64 * _MIB,
     "mesh file": 256 * _MIB,
     "recording": 64 * _MIB,
+    "mesh index cache": 2048 * _MIB,
 }
 DEFAULT_INPUT_LIMIT = 64 * _MIB
 # The arrays of an .npz may hold at most this many times the kind's file cap once inflated.

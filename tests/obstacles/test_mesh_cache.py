@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import stat
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from contiplan.obstacles.scene import Scene
 from contiplan.paths.path import Path
 from contiplan.paths.polyline import nearest_points
 from contiplan.planners.pahf import PAHF
+from contiplan.safe_io import read_npz
 from contiplan.scenarios import SIM3_PATHS
 from tests.obstacles.test_bvh import brute_force
 
@@ -81,14 +84,30 @@ def test_corrupt_or_foreign_cache_is_rebuilt(tmp_path, count_builds):
     where.write_bytes(b"not a cache")
     load_mesh(stl)
     assert len(count_builds) == 2
-    with np.load(where) as data:
-        key = str(data["key"])
+    key = read_npz(where, "mesh index cache")[1]["key"]
     other = bvh.build_index(trimesh.creation.icosphere(subdivisions=2, radius=3.0).triangles)
     assert write_cached_index(where, key, other)
     triangles = load_mesh(stl, cache=False).triangles
     assert read_cached_index(where, key, triangles) is None
     mesh = load_mesh(stl)
     assert len(count_builds) == 4
+    assert point_distances(Scene((mesh,)), np.zeros((1, 3)))[0][0] < -9.0
+
+
+def test_a_fifo_in_the_cache_place_is_neither_read_nor_replaced(tmp_path, count_builds):
+    """A FIFO where the cache would be (nothing writes to it: a plain read would block for
+    ever) is skipped: the index is built, the FIFO is left as it was."""
+    stl = export_sphere(tmp_path / "ball.stl")
+    where = cache_path(stl)
+    os.mkfifo(where)
+    previous = signal.signal(signal.SIGALRM, lambda *_: pytest.fail("reading the FIFO blocked"))
+    signal.alarm(20)
+    try:
+        mesh = load_mesh(stl)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert len(count_builds) == 1 and stat.S_ISFIFO(os.lstat(where).st_mode)
     assert point_distances(Scene((mesh,)), np.zeros((1, 3)))[0][0] < -9.0
 
 

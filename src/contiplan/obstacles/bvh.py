@@ -29,12 +29,15 @@ from __future__ import annotations
 
 import hashlib
 import io
-import zipfile
+import json
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from contiplan.errors import FileFormatError
+from contiplan.safe_io import atomic_write_bytes, read_npz
 
 # Most triangles in a leaf (smaller: deeper tree, fewer triangle tests a query).
 LEAF_SIZE = 4
@@ -43,7 +46,7 @@ DEGENERATE_RELATIVE_AREA = 1e-12
 # Depth-first traversal stack; a median-split tree over 2^60 triangles is shallower.
 _STACK = 64
 # Bumped whenever the cache's layout or the build changes (a cache of another version is rebuilt).
-INDEX_VERSION = 1
+INDEX_VERSION = 2
 CACHE_SUFFIX = ".contiplan-bvh.npz"
 
 # Closest-feature codes of closest_feature_kernel: the face, vertex a/b/c, edge ab/ac/bc.
@@ -505,15 +508,18 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
     """The index cached in ``path`` if it was written under ``key`` and made from ``triangles``
     (T, 3, 3) (its digest covers the triangles in leaf order and every array); ``None`` when
     there is none, it is unreadable, stale or inconsistent."""
+    # a regular file under its cap, every member's size checked before it is loaded (safe_io)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if str(data["key"]) != key:
-                return None
-            order, normals, nodes = data["order"], data["normals"], data["nodes"]
-            counts, digest = data["counts"], data["digest"]
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        arrays_read, metadata = read_npz(path, "mesh index cache")
+    except FileFormatError:
         return None
-    if counts.shape != (3,) or (order.dtype, normals.dtype) != (np.int32, np.float32):
+    if metadata.get("key") != key or set(arrays_read) != {"order", "normals", "nodes"}:
+        return None
+    order, normals, nodes = arrays_read["order"], arrays_read["normals"], arrays_read["nodes"]
+    counts, digest = np.array(metadata.get("counts", ())), metadata.get("digest")
+    if counts.shape != (3,) or counts.dtype.kind != "i" or not isinstance(digest, str):
+        return None
+    if (order.dtype, normals.dtype) != (np.int32, np.float32) or nodes.ndim != 2:
         return None
     if order.ndim != 1 or normals.shape != (len(order), TRIANGLE_ROWS - 3, 3):
         return None
@@ -522,7 +528,7 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
     arrays = BVHArrays(_records(triangles[order], normals), order, nodes.astype(float))
     index = MeshIndex(arrays, int(counts[0]), int(counts[1]), bool(counts[2]))
     # its triangles were just taken from the mesh: the digest compares them with the build's
-    if not check_index(index, triangles, same_triangles=False) or _digest(index) != str(digest):
+    if not check_index(index, triangles, same_triangles=False) or _digest(index) != digest:
         return None
     for array in arrays:
         array.setflags(write=False)
@@ -532,16 +538,16 @@ def read_cached_index(path: str | Path, key: str, triangles: np.ndarray) -> Mesh
 def write_cached_index(path: str | Path, key: str, index: MeshIndex) -> bool:
     """Write ``index`` to ``path`` under ``key``, atomically; ``False`` (and nothing written)
     when the folder is not writable."""
-    from contiplan.errors import FileFormatError
-    from contiplan.io import atomic_write_bytes
-
     buffer = io.BytesIO()
     arrays = index.arrays
-    counts = np.array([index.degenerate, index.open_edges, int(index.inward)], np.int64)
-    # the vertices are re-made from the mesh file and `order`
-    np.savez(buffer, key=np.array(key), digest=np.array(_digest(index)), counts=counts,
-             order=arrays.order, normals=arrays.triangles[:, 3:].astype(np.float32),
-             nodes=arrays.nodes)  # fmt: skip
+    metadata = {
+        "key": key,
+        "digest": _digest(index),
+        "counts": [index.degenerate, index.open_edges, int(index.inward)],
+    }
+    # the vertices are re-made from the mesh file and `order`; the layout is safe_io.read_npz's
+    np.savez(buffer, metadata=np.array(json.dumps(metadata)), order=arrays.order,
+             normals=arrays.triangles[:, 3:].astype(np.float32), nodes=arrays.nodes)  # fmt: skip
     try:
         atomic_write_bytes(path, buffer.getvalue())
     except FileFormatError:
