@@ -52,8 +52,9 @@ from contiplan.errors import (
     FileFormatError,
     InvalidInputError,
     MissingDependencyError,
+    RobotError,
 )
-from contiplan.kinematics.robot import Robot, Segment
+from contiplan.kinematics.robot import Robot
 from contiplan.learning.grid import IVGrid
 from contiplan.learning.sampling import DATASET_STREAM, PathRanges, sample_paths
 from contiplan.learning.tracking import grid_errors
@@ -83,14 +84,14 @@ _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def robot_from_dict(data: dict[str, Any], name: str = "robot") -> Robot:
-    """A robot from ``Robot.to_dict()`` output (as stored in dataset and model metadata)."""
-    if not isinstance(data, dict) or not isinstance(data.get("segments"), list):
+    """A robot from ``Robot.to_dict()`` output (as stored in dataset and model metadata);
+    :meth:`Robot.from_dict` with its errors as FileFormatError (the metadata is a file's)."""
+    if not isinstance(data, dict):
         raise FileFormatError(f"not a robot description: {data!r:.60}")
     try:
-        segments = tuple(Segment(**segment) for segment in data["segments"])
-    except (KeyError, TypeError) as exc:
+        return Robot.from_dict(data, name=data.get("name", name))
+    except RobotError as exc:
         raise FileFormatError(f"not a robot description: {exc}") from None
-    return Robot(segments, name=data.get("name", name))
 
 
 def robot_signature(robot: Robot) -> dict[str, Any]:
