@@ -56,13 +56,14 @@ def test_packed_arrays_follow_file_order():
         (Sphere([1, 2, 3], 4), Mesh(tri, solid=False), Capsule([0, 0, 0], [0, 0, 5], 1),
          Box([1, 1, 1], [2, 4, 6])),
     )  # fmt: skip
-    prims, radii, (triangles, nodes), meshes = scene.arrays
+    prims, radii, (triangles, nodes, grid_values), meshes = scene.arrays
     assert prims[:, 0].tolist() == [KIND_SPHERE, KIND_CAPSULE, KIND_BOX]
     assert prims[:, 1].tolist() == [0, 2, 3]
     np.testing.assert_allclose(prims[2, 2:], [1, 1, 1, 1, 2, 3])
     np.testing.assert_allclose(radii, [4, 1, 0])
     assert triangles.shape == (1, 10, 3) and nodes[:, [NODE_FIRST, NODE_COUNT]].tolist() == [[0, 1]]
-    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0, 0, 0, 0])
+    np.testing.assert_allclose(meshes[0], [1, 0, 1, 0, 0, 0, 0, 1, 2, 0, 0, 0, 0] + [0] * 10)
+    assert grid_values.shape == (0,) and grid_values.dtype == np.float32  # no grid
 
 
 def test_describe_and_to_dict():

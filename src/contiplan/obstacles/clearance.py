@@ -10,7 +10,10 @@ mesh's bounding-volume hierarchy (:mod:`contiplan.obstacles.bvh`) in time that g
 log(triangles); the whole mesh is skipped when its bounding box is already farther than the
 best obstacle so far. A closed mesh is a solid whose inside is told by the angle-weighted
 pseudo-normal of the closest feature; a mesh flagged solid that is not closed falls back to the
-generalised winding number (O(triangles) a query); an open one is a thin shell.
+generalised winding number (O(triangles) a query); an open one is a thin shell. A mesh with a
+sampled distance grid (:mod:`contiplan.obstacles.sdf`) is answered by the grid wherever it can,
+conservatively (its distance minus the grid's error bound, its normal the interpolant's
+gradient), and by the tree elsewhere.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ from contiplan.obstacles.bvh import (
     closest_triangle_kernel,
     pseudo_normal_kernel,
 )
-from contiplan.obstacles.scene import Scene
+from contiplan.obstacles.scene import MESH_SDF, MESH_SDF_SPACING, Scene
+from contiplan.obstacles.sdf import sdf_distance_kernel
 
 # Backbone samples a segment for reported clearances (finer than the tracking metric's 20,
 # because a clearance between samples can only be smaller).
@@ -117,10 +121,15 @@ def mesh_distance_kernel(px, py, pz, bvh, mesh, bound, normal):
     """Signed distance of ``p`` to one packed mesh, or ``bound`` if it cannot be smaller.
 
     ``bvh`` holds the scene's mesh index (:func:`contiplan.obstacles.bvh.kernel_arrays`),
-    ``mesh`` is a mesh row (13,) (a point cloud's row has its balls' radius last, subtracted
-    from the distance to the nearest point); ``normal`` gets the outward unit normal when the
-    distance is below ``bound``.
+    ``mesh`` is a mesh row (:data:`~contiplan.obstacles.scene.MESH_COLUMNS`,) (a point cloud's
+    radius, subtracted from the distance to the nearest point, in column 12; the sampled grid
+    from column ``MESH_SDF`` on); ``normal`` gets the outward unit normal when the distance is
+    below ``bound``.
     """
+    if mesh[MESH_SDF_SPACING] > 0.0:
+        d, status = sdf_distance_kernel(px, py, pz, bvh[2], mesh, MESH_SDF, bound, normal)
+        if status == 0:
+            return d
     ox = max(mesh[4] - px, 0.0, px - mesh[7])
     oy = max(mesh[5] - py, 0.0, py - mesh[8])
     oz = max(mesh[6] - pz, 0.0, pz - mesh[9])

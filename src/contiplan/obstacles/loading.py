@@ -25,6 +25,7 @@ A scene file::
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
     solid = true                             # optional: true requires a closed mesh
+    sdf = { spacing = 0.5, band = 10.0 }     # optional: a sampled distance grid, mm
 
     [[points]]                               # a point cloud: the union of balls
     file = "scan.xyz"                        # PLY (vertices), or text: x y z per line
@@ -42,7 +43,9 @@ is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes 
 error, ``solid = false`` makes a closed one a shell. Its spatial index
 (:mod:`contiplan.obstacles.bvh`) is cached next to the file as ``<file>.contiplan-bvh.npz``,
 keyed by the SHA-256 of the file's bytes, ``scale`` and ``translate``; a cache that does not
-match is rebuilt (and rewritten), one that cannot be written is skipped.
+match is rebuilt (and rewritten), one that cannot be written is skipped. Its sampled distance
+grid (``sdf``, :mod:`contiplan.obstacles.sdf`) is cached likewise as
+``<file>.contiplan-sdf.npz``, keyed by the same and its spacing and band.
 """
 
 from __future__ import annotations
@@ -78,13 +81,14 @@ from contiplan.obstacles.scene import (
     check_point,
     check_size,
 )
+from contiplan.obstacles.sdf import cached_grid, sdf_cache_path
 from contiplan.safe_io import read_input_bytes, read_input_text
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
     "capsule": {"a", "b", "radius", "name"},
     "box": {"center", "size", "name"},
-    "mesh": {"file", "scale", "translate", "name", "solid"},
+    "mesh": {"file", "scale", "translate", "name", "solid", "sdf"},
     "points": {"file", "radius", "scale", "translate", "name"},
     "voxels": {"file", "spacing", "origin", "name"},
 }
@@ -106,6 +110,8 @@ def load_mesh(
     name: str | None = None,
     solid: bool | None = None,
     cache: bool = True,
+    sdf_spacing: float | None = None,
+    sdf_band: float | None = None,
 ) -> Mesh:
     """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh, and index it.
 
@@ -117,14 +123,19 @@ def load_mesh(
         solid: ``True``: the mesh must be closed (a solid); ``False``: a thin shell; ``None``:
             a solid when closed.
         cache: Read and write the index cache next to the file (see the module docstring).
+        sdf_spacing: When given, also sample a distance grid of this spacing (mm) that the
+            clearance then uses (:mod:`contiplan.obstacles.sdf`; cached like the index).
+        sdf_band: The grid's band, mm (distances clamped to it; >= 2 spacings; default
+            the larger of 20 mm and 2 spacings).
 
     Returns:
-        A :class:`Mesh` with its index.
+        A :class:`Mesh` with its index (and grid).
 
     Raises:
         ContiplanError: trimesh is missing (``pip install 'contiplan[mesh]'``).
         FileFormatError: The file is missing, unreadable or has no triangles.
-        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``.
+        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``;
+            a bad or too fine ``sdf_spacing`` or ``sdf_band``.
     """
     try:
         import trimesh
@@ -157,15 +168,23 @@ def load_mesh(
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
     digest = hashlib.sha256(content).hexdigest()
-    index = _cached_index(path, digest, scale_value, offset, triangles, cache)
+    key = (
+        f"sha256={digest} scale={scale_value!r} "
+        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
+    )
+    index = _cached_index(cache_path(path) if cache else None, key, triangles)
     source = MeshSource(str(path.resolve()), scale_value, tuple(float(v) for v in offset), digest)
     if solid and not index.closed:
         raise SceneError(
             f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
             "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
         )
-    return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
-                index=index, source=source)  # fmt: skip
+    solid_value = index.closed if solid is None else bool(solid)
+    grid = None
+    if sdf_spacing is not None:
+        where = sdf_cache_path(path) if cache else None
+        grid = cached_grid(index, solid_value, sdf_spacing, sdf_band, f"mesh {label}", where, key)
+    return Mesh(triangles, solid=solid_value, name=label, index=index, source=source, sdf=grid)
 
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
@@ -183,21 +202,13 @@ def _binary_stl(content: bytes) -> np.ndarray | None:
     return records["vertices"].astype(float)
 
 
-def _cached_index(
-    path: Path, digest: str, scale: float, offset: np.ndarray, triangles: np.ndarray,
-    cache: bool,
-) -> MeshIndex:  # fmt: skip
-    """The mesh's index from its cache when that was made for these bytes (their SHA-256
-    ``digest``) and options, else built (and cached when the folder is writable)."""
-    key = (
-        f"sha256={digest} scale={scale!r} "
-        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
-    )
-    where = cache_path(path)
-    index = read_cached_index(where, key, triangles) if cache else None
+def _cached_index(where: Path | None, key: str, triangles: np.ndarray) -> MeshIndex:
+    """The mesh's index from the cache ``where`` when that was made under ``key`` (the file's
+    SHA-256 and the options), else built (and cached there when given and writable)."""
+    index = read_cached_index(where, key, triangles) if where is not None else None
     if index is None:
         index = build_index(triangles)
-        if cache:
+        if where is not None:
             write_cached_index(where, key, index)
     return index
 
@@ -319,6 +330,18 @@ def _transform(label: str, scale: object, translate: object) -> tuple[float, np.
     return scale_value, check_point(translate, f"{label}: translate")
 
 
+def _sdf_options(table: object) -> tuple[object, object]:
+    """``(spacing, band)`` of a mesh's ``sdf = {spacing = .., band = ..}`` (``(None, ..)``
+    without one); the values are checked when the grid is laid out."""
+    if table is None:
+        return None, None
+    if not isinstance(table, dict) or "spacing" not in table or set(table) - {"spacing", "band"}:
+        raise SceneError(
+            f"sdf must be a table {{spacing = .., band = ..}} (mm; band optional), got {table!r}"
+        )
+    return table["spacing"], table.get("band")
+
+
 def scene_from_dict(
     data: dict, base_dir: str | Path = ".", name: str = "scene", file: str | None = None
 ) -> Scene:
@@ -390,6 +413,7 @@ def scene_from_dict(
                     solid = table.get("solid")
                     if solid is not None and not isinstance(solid, bool):
                         raise SceneError(f"solid must be true or false, got {solid!r}")
+                    spacing, band = _sdf_options(table.get("sdf"))
                     obstacles.append(
                         load_mesh(
                             mesh_path,
@@ -397,6 +421,8 @@ def scene_from_dict(
                             table.get("translate", (0.0, 0.0, 0.0)),
                             table.get("name"),
                             solid,
+                            sdf_spacing=spacing,
+                            sdf_band=band,
                         )
                     )
             except SceneError as exc:

@@ -29,6 +29,7 @@ from contiplan.obstacles.bvh import (
     empty_arrays,
     kernel_arrays,
 )
+from contiplan.obstacles.sdf import SDFGrid
 from contiplan.paths.path import MAX_COORDINATE_MM
 
 # Row layout of the primitive table handed to the kernels (8 columns): kind, obstacle index,
@@ -37,8 +38,12 @@ KIND_SPHERE, KIND_CAPSULE, KIND_BOX = 0, 1, 2
 PRIMITIVE_COLUMNS = 8
 # Row layout of the mesh table: obstacle index, first triangle, end triangle, solid flag,
 # the bounding box min (3) and max (3), root node of its tree, closed flag, radius (0 for a
-# mesh, the balls' radius for a point cloud).
-MESH_COLUMNS = 13
+# mesh, the balls' radius for a point cloud); then its sampled distance grid (from column
+# MESH_SDF on, spacing 0 when it has none): offset of its nodes in the stacked values, shape (3),
+# origin (3), spacing, band, error (contiplan.obstacles.sdf.sdf_distance_kernel).
+MESH_SDF = 13
+MESH_SDF_SPACING = MESH_SDF + 7
+MESH_COLUMNS = 23
 
 
 def check_point(value: object, what: str) -> np.ndarray:
@@ -187,6 +192,8 @@ class Mesh:
         index: The spatial index; degenerate triangles are left out of it and counted.
         source: The file it was read from (set by
             :func:`contiplan.obstacles.loading.load_mesh`), else None.
+        sdf: Its sampled distance grid (:mod:`contiplan.obstacles.sdf`): when given, the
+            clearance kernels answer from it (conservatively) inside it, else from the tree.
     """
 
     triangles: np.ndarray
@@ -194,6 +201,7 @@ class Mesh:
     name: str = "mesh"
     index: MeshIndex | None = field(default=None, repr=False)
     source: MeshSource | None = None
+    sdf: SDFGrid | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -221,6 +229,8 @@ class Mesh:
         object.__setattr__(self, "triangles", triangles)
         object.__setattr__(self, "solid", bool(self.solid))
         object.__setattr__(self, "index", index)
+        if self.sdf is not None:
+            _check_grid(self.sdf, self.name, self.solid and not index.closed)
         if self.solid and not index.closed:
             warnings.warn(
                 f"mesh {self.name} is flagged solid but not closed ({index.open_edges} edges "
@@ -235,6 +245,17 @@ class Mesh:
         """Axis-aligned bounding box ``(lower, upper)``, each (3,), mm."""
         flat = self.triangles.reshape(-1, 3)
         return flat.min(axis=0), flat.max(axis=0)
+
+
+def _check_grid(grid: object, name: str, open_solid: bool) -> None:
+    if not isinstance(grid, SDFGrid):
+        raise SceneError(f"{name}: sdf must be an SDFGrid, got {type(grid).__name__}")
+    values = grid.values
+    shape_ok = isinstance(values, np.ndarray) and values.dtype == np.float32 and values.ndim == 3
+    if not shape_ok or min(values.shape) < 2 or not np.all(np.isfinite(values)):
+        raise SceneError(f"{name}: sdf values must be a finite float32 grid of >= 2 nodes an axis")
+    if open_solid:
+        raise SceneError(f"{name}: a sampled distance grid needs a closed solid or a thin shell")
 
 
 @dataclass(frozen=True, eq=False)
@@ -291,12 +312,13 @@ class SceneArrays(NamedTuple):
         primitives: One row per sphere, capsule or box, shape (k, 8), laid out as in
             :func:`pack_primitive`.
         capsule_radius: Radius of each primitive row, shape (k,), mm (0 for boxes).
-        bvh: The meshes' and point clouds' indices stacked (triangles, normals, tree nodes):
-            the fields of :class:`contiplan.obstacles.bvh.BVHArrays` as a plain tuple
-            (:func:`contiplan.obstacles.bvh.kernel_arrays`).
-        meshes: One row per mesh, shape (M, 12): obstacle index, first and end triangle in
-            ``bvh.triangles``, solid flag, bounding box min (3) and max (3), root node in the
-            ``bvh`` node arrays, closed flag (1: signed by pseudo-normals).
+        bvh: The meshes' and point clouds' indices stacked, as a plain tuple: the triangle
+            records and tree nodes of :func:`contiplan.obstacles.bvh.kernel_arrays`, then the
+            meshes' sampled distance grids' nodes, flat, float32 (empty when none has one).
+        meshes: One row per mesh, shape (M, :data:`MESH_COLUMNS`): obstacle index, first and
+            end triangle in ``bvh.triangles``, solid flag, bounding box min (3) and max (3),
+            root node in the ``bvh`` node arrays, closed flag (1: signed by pseudo-normals),
+            radius (point clouds), then the grid's columns (see :data:`MESH_SDF`).
     """
 
     primitives: np.ndarray
@@ -363,8 +385,8 @@ class Scene:
         """JSON-ready scene as in docs/conventions.md#scene-file: ``safe_distance``, ``name``,
         ``file`` (when loaded from one) and ``sphere`` / ``capsule`` / ``box`` lists; meshes are
         listed by name, triangle count, solid flag, the number of degenerate triangles left out
-        of the index and, when read from a file, its ``file``, ``scale``, ``translate`` and
-        ``sha256``.
+        of the index, its sampled grid's ``sdf`` spacing, band and error bound (mm) when it has
+        one and, when read from a file, its ``file``, ``scale``, ``translate`` and ``sha256``.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}
         if self.file is not None:
@@ -382,6 +404,9 @@ class Scene:
             else:
                 entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid,
                          "degenerate": obstacle.index.degenerate}  # fmt: skip
+                if obstacle.sdf is not None:
+                    entry["sdf"] = {"spacing": obstacle.sdf.spacing, "band": obstacle.sdf.band,
+                                    "error": obstacle.sdf.error}  # fmt: skip
                 if obstacle.source is not None:
                     entry |= obstacle.source._asdict()
                     entry["translate"] = list(obstacle.source.translate)
@@ -391,8 +416,8 @@ class Scene:
 
 
 def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
-    rows, radii, indices, mesh_rows = [], [], [], []
-    start = node = 0
+    rows, radii, indices, mesh_rows, grids = [], [], [], [], []
+    start = node = grid_offset = 0
     for index, obstacle in enumerate(obstacles):
         if isinstance(obstacle, Mesh | PointCloud):
             bvh = obstacle.index.arrays
@@ -400,8 +425,15 @@ def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
             cloud = isinstance(obstacle, PointCloud)
             solid = 0.0 if cloud else float(obstacle.solid)
             radius = obstacle.radius if cloud else 0.0
+            grid = None if cloud else obstacle.sdf
+            sdf_columns = [0.0] * (MESH_COLUMNS - MESH_SDF)
+            if grid is not None:
+                sdf_columns = [grid_offset, *grid.values.shape, *grid.origin, grid.spacing,
+                               grid.band, grid.error]  # fmt: skip
+                grids.append(grid.values.reshape(-1))
+                grid_offset += grid.values.size
             mesh_rows.append([index, start, end, solid, *bvh.nodes[0, :6], node,
-                              float(obstacle.index.closed), radius])  # fmt: skip
+                              float(obstacle.index.closed), radius, *sdf_columns])  # fmt: skip
             indices.append((bvh, start, node))
             start, node = end, node + len(bvh.nodes)
         else:
@@ -413,7 +445,9 @@ def _pack(obstacles: tuple[Obstacle, ...]) -> SceneArrays:
     radii_array = np.array(radii, dtype=float)
     for array in (primitives, meshes, radii_array):
         array.setflags(write=False)
-    return SceneArrays(primitives, radii_array, kernel_arrays(_stack(indices)), meshes)
+    values = grids[0] if len(grids) == 1 else np.concatenate([np.zeros(0, np.float32), *grids])
+    bvh = (*kernel_arrays(_stack(indices)), values)
+    return SceneArrays(primitives, radii_array, bvh, meshes)
 
 
 def _stack(indices: list[tuple[BVHArrays, int, int]]) -> BVHArrays:
