@@ -9,13 +9,17 @@ next to the file), then again from the cache. For each scene, in this one run: P
 posture adjustment and pahf-refine, median and p99 single-step times over ``--repeats`` runs,
 reported also as ratios to the primitive's, and the p99 over steps of each step's best time
 over the repeats (the shared machine preempts single steps by milliseconds; a preempted step is
-rarely slow in every repeat); the index's memory against the mesh's own triangle array.
+rarely slow in every repeat); the index's memory against the mesh's own triangle array. Then
+the same mesh with a sampled distance grid (``sdf = {spacing, band}``, docs/obstacles.md), in the
+same run: its build time (the first load, the index then coming from its cache), its load from
+the cache, its memory, and the step times with it.
 
 Goals (issue 17) at 1.3 M triangles: PAHF + adjustment median <= 50 us and p99 <= 300 us,
 pahf-refine median <= 150 us, load <= 30 s first and <= 3 s from the cache, index memory
 <= 10x the mesh's arrays. Writes ``docs/img/mesh_step_time.png``.
 
     .venv/bin/python benchmarks/bench_mesh.py [--max-subdivisions 8] [--repeats 5] [--dir D]
+        [--sdf-spacing 0.5] [--sdf-band 12]
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from contiplan.kinematics.robot import load_robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
 from contiplan.obstacles import Scene, Sphere, load_scene
 from contiplan.obstacles.bvh import cache_path
+from contiplan.obstacles.sdf import sdf_cache_path
 from contiplan.paths.path import Path
 from contiplan.paths.polyline import nearest_points
 from contiplan.planners.pahf import PAHF
@@ -62,21 +67,36 @@ def place_ball(robot, path: Path) -> np.ndarray:
     return samples[s] + direction * (float(robot.radius.max()) + GAP_MM + BALL_RADIUS_MM)
 
 
-def write_mesh_scene(folder: FilePath, subdivisions: int, centre: np.ndarray) -> FilePath:
-    """An icosphere STL (inscribed in the ball) and a scene file naming it."""
+def write_mesh_scene(
+    folder: FilePath, subdivisions: int, centre: np.ndarray, sdf: str = ""
+) -> FilePath:
+    """An icosphere STL (inscribed in the ball) and a scene file naming it (with ``sdf``, an
+    inline table, its grid; then the STL is the one already written)."""
     import trimesh
 
-    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=BALL_RADIUS_MM)
     stl = folder / f"ball{subdivisions}.stl"
-    sphere.export(stl)
-    cache_path(stl).unlink(missing_ok=True)
-    scene = folder / f"ball{subdivisions}.toml"
+    if not sdf:
+        trimesh.creation.icosphere(subdivisions=subdivisions, radius=BALL_RADIUS_MM).export(stl)
+        cache_path(stl).unlink(missing_ok=True)
+    sdf_cache_path(stl).unlink(missing_ok=True)
+    scene = folder / f"ball{subdivisions}{'-sdf' if sdf else ''}.toml"
     scene.write_text(
         f'safe_distance = {SAFE_MM}\nname = "ball{subdivisions}"\n[[mesh]]\n'
-        f'file = "{stl.name}"\nsolid = true\ntranslate = {[float(v) for v in centre]}\n',
+        f'file = "{stl.name}"\nsolid = true\ntranslate = {[float(v) for v in centre]}\n'
+        + (f"sdf = {sdf}\n" if sdf else ""),
         encoding="utf-8",
     )
     return scene
+
+
+def load_twice(scene_file: FilePath) -> tuple[Scene, float, float]:
+    """The scene, the time of its first load and of its second (from the caches), s."""
+    tic = time.perf_counter()
+    load_scene(scene_file)
+    first = time.perf_counter() - tic
+    tic = time.perf_counter()
+    scene = load_scene(scene_file)
+    return scene, first, time.perf_counter() - tic
 
 
 def step_times(planner_type, robot, path: Path, scene: Scene, repeats: int) -> np.ndarray:
@@ -140,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--dir", type=FilePath, default=None, help="folder for the meshes")
     parser.add_argument("--figure", type=FilePath, default=FIGURE)
+    parser.add_argument("--sdf-spacing", type=float, default=0.5, help="mm; 0: no grid runs")
+    parser.add_argument("--sdf-band", type=float, default=12.0, help="mm")
     args = parser.parse_args(argv)
     robot = load_robot("sim3")
     path = Path.from_pcc(robot, SIM3_PATHS["Path3"], STEP_MM)
@@ -149,17 +171,12 @@ def main(argv: list[str] | None = None) -> int:
         robot, path, Scene((Sphere(centre, BALL_RADIUS_MM),), SAFE_MM), args.repeats
     )
     rows: list[dict] = []
+    sdf_rows: list[dict] = []
     with tempfile.TemporaryDirectory() as temporary:
         folder = args.dir or FilePath(temporary)
         folder.mkdir(parents=True, exist_ok=True)
         for subdivisions in range(2, args.max_subdivisions + 1):
-            scene_file = write_mesh_scene(folder, subdivisions, centre)
-            tic = time.perf_counter()
-            load_scene(scene_file)
-            first = time.perf_counter() - tic
-            tic = time.perf_counter()
-            scene = load_scene(scene_file)
-            cached = time.perf_counter() - tic
+            scene, first, cached = load_twice(write_mesh_scene(folder, subdivisions, centre))
             mesh = scene.obstacles[0]
             row = {"triangles": len(mesh.triangles), "load_first_s": first,
                    "load_cached_s": cached,
@@ -168,6 +185,17 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"{row['triangles']:>9} triangles: PAHF {row['pahf_median_us']:.0f} us, "
                   f"refine {row['refine_median_us']:.0f} us", file=sys.stderr)  # fmt: skip
+            if args.sdf_spacing > 0:
+                sdf = f"{{spacing = {args.sdf_spacing}, band = {args.sdf_band}}}"
+                scene, first, cached = load_twice(
+                    write_mesh_scene(folder, subdivisions, centre, sdf)
+                )
+                grid = scene.obstacles[0].sdf
+                row = {"triangles": len(mesh.triangles), "grid": grid.values.shape,
+                       "error_mm": grid.error, "grid_build_s": first, "grid_cached_s": cached,
+                       "grid_mib": grid.values.nbytes / 2**20}  # fmt: skip
+                row.update(measure(robot, path, scene, args.repeats))
+                sdf_rows.append(row)
     table = [{"triangles": "sphere primitive", "load first (s)": "-", "load cached (s)": "-",
               "index memory": "-", "PAHF median / primitive's": "1.00x",
               "PAHF median (us)": f"{primitive['pahf_median_us']:.1f}",
@@ -192,6 +220,27 @@ def main(argv: list[str] | None = None) -> int:
                       "adjusted steps": r["adjusted_steps"],
                       "min clearance (mm)": f"{r['min_clearance_mm']:.3f}"})  # fmt: skip
     print(markdown_table(table))
+    if sdf_rows:
+        print(f"\nWith a sampled distance grid (spacing {args.sdf_spacing} mm, band "
+              f"{args.sdf_band} mm), same run; the exact tree's medians beside:")  # fmt: skip
+        exact = {r["triangles"]: r for r in rows}
+        print(markdown_table([
+            {"triangles": f"{r['triangles']:,}", "grid nodes": "x".join(map(str, r["grid"])),
+             "error bound (mm)": f"{r['error_mm']:.3f}",
+             "grid build (s)": f"{r['grid_build_s']:.2f}",
+             "grid cached load (s)": f"{r['grid_cached_s']:.2f}",
+             "grid memory (MiB)": f"{r['grid_mib']:.1f}",
+             "PAHF median (us)": f"{r['pahf_median_us']:.1f}",
+             "PAHF median, tree (us)": f"{exact[r['triangles']]['pahf_median_us']:.1f}",
+             "PAHF p99 (us)": f"{r['pahf_p99_us']:.0f}",
+             "PAHF p99 best of repeats (us)": f"{r['pahf_best_p99_us']:.0f}",
+             "refine median (us)": f"{r['refine_median_us']:.1f}",
+             "refine median, tree (us)": f"{exact[r['triangles']]['refine_median_us']:.1f}",
+             "refine p99 (us)": f"{r['refine_p99_us']:.0f}",
+             "adjusted steps": r["adjusted_steps"],
+             "min clearance (mm)": f"{r['min_clearance_mm']:.3f}"}
+            for r in sdf_rows
+        ]))  # fmt: skip
     largest = rows[-1]
     print(f"\nGoals at {largest['triangles']:,} triangles:")
     for key, goal in GOALS.items():
