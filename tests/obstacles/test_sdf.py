@@ -245,9 +245,9 @@ def test_scene_with_grid_end_to_end(tmp_path):
 def test_two_meshes_with_grids_and_one_without():
     """Grids stacked in one scene answer as each alone: the nearest of the single-mesh scenes."""
     first = grid_scene(bumpy_sphere(1, 1), 0.7)[1].obstacles[0]
-    moved = bumpy_sphere(2, 1) + [40.0, 0.0, 0.0]
+    moved = bumpy_sphere(2, 1) + np.array([40.0, 0.0, 0.0])
     second = grid_scene(moved, 0.5, 3.0)[1].obstacles[0]
-    plain = Mesh(bumpy_sphere(3, 1) + [0.0, 40.0, 0.0])
+    plain = Mesh(bumpy_sphere(3, 1) + np.array([0.0, 40.0, 0.0]))
     points = np.random.default_rng(0).uniform(-20, 60, size=(3000, 3))
     alone = np.stack([point_distances(Scene((m,)), points)[0] for m in (first, second, plain)])
     together, _, index = point_distances(Scene((first, plain, second)), points)

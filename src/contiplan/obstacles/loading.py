@@ -1,5 +1,5 @@
 """Reading scenes from TOML files, triangle meshes (STL/OBJ/PLY...), point clouds (PLY/XYZ) and
-occupancy grids (NumPy) (docs/conventions.md#scene-file).
+occupancy grids (NumPy, NRRD) (docs/conventions.md#scene-file).
 
 A scene file::
 
@@ -33,10 +33,12 @@ A scene file::
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
 
-    [[voxels]]                               # an occupancy grid (.npy, 3-D, nonzero = occupied)
+    [[voxels]]                               # occupancy: .npy or .nrrd, 3-D, nonzero = occupied
     file = "occupancy.npy"
-    spacing = 2.0                            # voxel edge, mm, required
-    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm
+    spacing = 2.0                            # voxel edge(s), mm: required for .npy; for .nrrd
+                                             # from its header, and checked if given too
+    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm (.nrrd: from
+                                             # its space origin, and checked if given too)
 
 Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it. A mesh
 is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes an open mesh an
@@ -69,6 +71,7 @@ from contiplan.obstacles.bvh import (
     read_cached_index,
     write_cached_index,
 )
+from contiplan.obstacles.nrrd_grid import check_voxel_count, read_nrrd
 from contiplan.obstacles.scene import (
     Box,
     Capsule,
@@ -99,7 +102,7 @@ _REQUIRED: dict[str, set[str]] = {
     "box": {"center", "size"},
     "mesh": {"file"},
     "points": {"file", "radius"},
-    "voxels": {"file", "spacing"},
+    "voxels": {"file"},
 }
 
 
@@ -261,17 +264,18 @@ def load_points(
 
 
 def voxel_cloud(
-    occupancy: np.ndarray, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
+    occupancy: np.ndarray, spacing: object, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
 ) -> PointCloud:
     """An occupancy grid as obstacle: balls circumscribing the occupied voxels.
 
-    The union covers every occupied voxel and reaches at most ``(sqrt(3) - 1) / 2 * spacing``
-    (0.37 voxel) beyond it: clearances are conservative by at most that.
+    The union covers every occupied voxel and reaches at most ``(|s| - min(s)) / 2`` beyond it
+    (``s`` the voxel's edges; ``(sqrt(3) - 1) / 2 * spacing``, 0.37 voxel, for a cube):
+    clearances are conservative by at most that.
 
     Args:
         occupancy: 3-D array, nonzero where occupied; index ``[i, j, k]`` is the voxel whose
             centre is ``origin + (i + 0.5, j + 0.5, k + 0.5) * spacing``.
-        spacing: Voxel edge, mm (> 0).
+        spacing: Voxel edge, mm (> 0): one number, or one an axis (3,).
         origin: Corner of voxel ``[0, 0, 0]`` (3,), mm.
         name: Label.
 
@@ -281,27 +285,82 @@ def voxel_cloud(
     grid = np.asarray(occupancy)
     if grid.ndim != 3:
         raise SceneError(f"{name}: an occupancy grid is 3-D, got shape {grid.shape}")
-    step = check_size(spacing, f"{name}: spacing")
-    if step <= 0:
-        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    steps = _voxel_spacing(spacing, name)
     corner = check_point(origin, f"{name}: origin")
     occupied = np.argwhere(grid != 0)
     if len(occupied) == 0:
         raise SceneError(f"{name}: no voxel is occupied")
-    return PointCloud(corner + (occupied + 0.5) * step, step * math.sqrt(3.0) / 2.0, name)
+    return PointCloud(corner + (occupied + 0.5) * steps, float(np.linalg.norm(steps)) / 2.0, name)
+
+
+def _voxel_spacing(spacing: object, name: str) -> np.ndarray:
+    """Voxel edges (3,), mm, each positive, from one number or three."""
+    values = np.atleast_1d(np.asarray(spacing, dtype=object))
+    if values.shape not in ((1,), (3,)):
+        raise SceneError(f"{name}: spacing must be one number or three, got {spacing!r}")
+    steps = np.array([check_size(v, f"{name}: spacing") for v in values]) * np.ones(3)
+    if np.any(steps <= 0):
+        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    return steps
 
 
 def load_voxels(
-    path: str | Path, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str | None = None
+    path: str | Path,
+    spacing: object = None,
+    origin: object = None,
+    name: str | None = None,
 ) -> PointCloud:
-    """Read an occupancy grid from a ``.npy`` file (see :func:`voxel_cloud`).
+    """Read an occupancy grid from a ``.npy`` or ``.nrrd`` file (see :func:`voxel_cloud`).
+
+    Args:
+        path: The file.
+        spacing: Voxel edge(s), mm: required for ``.npy``; for ``.nrrd`` taken from its header
+            (``space directions`` or ``spacings``) when it has them, and then, if given too,
+            checked against it.
+        origin: Corner of voxel ``[0, 0, 0]`` (3,), mm: default 0, or for ``.nrrd`` with a
+            ``space origin`` (the centre of that voxel) that centre minus half a voxel; if
+            given too, checked against it.
+        name: Label; default the file name.
 
     Raises:
-        FileFormatError: The file is missing or not a NumPy array file.
-        SceneError: See :func:`voxel_cloud`.
+        FileFormatError: The file is missing, not a NumPy array or NRRD file, over
+            :data:`~contiplan.obstacles.nrrd_grid.MAX_GRID_VOXELS` voxels, or (NRRD) of an
+            unsupported kind (see :func:`contiplan.obstacles.nrrd_grid.read_nrrd`).
+        SceneError: See :func:`voxel_cloud`; no spacing; a spacing or origin that differs
+            from the file's.
     """
     path = Path(path)
+    label = name or path.name
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    if path.suffix.lower() == ".nrrd":
+        grid, file_spacing, centre = read_nrrd(content, path)
+    else:
+        grid, file_spacing, centre = _read_npy(content, path), None, None
+    if file_spacing is not None:
+        if spacing is not None and not np.allclose(
+            _voxel_spacing(spacing, label), file_spacing, rtol=1e-9, atol=0.0
+        ):
+            raise SceneError(
+                f"{label}: spacing {spacing!r} differs from the file's {file_spacing.tolist()}"
+            )
+        spacing = file_spacing
+    if spacing is None:
+        raise SceneError(f"{label}: the file gives no spacing: set spacing (mm)")
+    steps = _voxel_spacing(spacing, label)
+    if centre is not None:
+        corner = centre - steps / 2.0
+        if origin is not None and not np.allclose(
+            check_point(origin, f"{label}: origin"), corner, rtol=0.0, atol=1e-9
+        ):
+            raise SceneError(
+                f"{label}: origin {origin!r} differs from the file's voxel corner "
+                f"{corner.tolist()} (its space origin minus half a voxel)"
+            )
+        origin = corner
+    return voxel_cloud(grid, steps, (0.0, 0.0, 0.0) if origin is None else origin, label)
+
+
+def _read_npy(content: bytes, path: Path) -> np.ndarray:
     stream = io.BytesIO(content)
     try:
         # the header's shape must fit the bytes that follow it before numpy allocates the array
@@ -312,11 +371,11 @@ def load_voxels(
         declared = math.prod(shape) * dtype.itemsize
         if dtype.hasobject or declared != len(content) - stream.tell():
             raise ValueError(f"its header declares {shape} {dtype}, not what the file holds")
+        check_voxel_count(shape, f"occupancy file {path}")
         stream.seek(0)
-        grid = np.load(stream, allow_pickle=False)
+        return np.load(stream, allow_pickle=False)
     except (OSError, ValueError, EOFError, TypeError) as exc:
         raise FileFormatError(f"cannot read occupancy file {path}: {exc}") from None
-    return voxel_cloud(grid, spacing, origin, name or path.name)
 
 
 def _transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
@@ -403,8 +462,8 @@ def scene_from_dict(
                     obstacles.append(
                         load_voxels(
                             Path(base_dir) / str(table["file"]),
-                            table["spacing"],
-                            table.get("origin", (0.0, 0.0, 0.0)),
+                            table.get("spacing"),
+                            table.get("origin"),
                             table.get("name"),
                         )
                     )
