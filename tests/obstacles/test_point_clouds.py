@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -91,7 +92,13 @@ def test_scene_file_points_and_voxels(tmp_path):
     cloud, voxels = scene.obstacles
     np.testing.assert_allclose(cloud.points, [[2, 4, 6], [8, 10, 12]])
     np.testing.assert_allclose(voxels.points, [[100.5, 0.5, 0.5], [101.5, 0.5, 0.5]])
-    assert scene.to_dict()["pointcloud"][0] == {"points": 2, "radius": 0.5, "name": "scan.xyz"}
+    sha = hashlib.sha256((tmp_path / "scan.xyz").read_bytes()).hexdigest()
+    assert scene.to_dict()["pointcloud"][0] == {
+        "points": 2, "radius": 0.5, "name": "scan.xyz", "file": str(tmp_path / "scan.xyz"),
+        "sha256": sha, "table": "points", "scale": 2.0, "translate": [0.0, 0.0, 0.0],
+    }  # fmt: skip
+    assert scene.to_dict()["pointcloud"][1]["origin"] == [100.0, 0.0, 0.0]
+    assert scene.to_dict()["pointcloud"][1]["spacing"] == [1.0, 1.0, 1.0]
     d = point_distances(scene, np.array([[2.0, 4.0, 7.0]]))[0]
     np.testing.assert_allclose(d, [0.5])
     np.save(tmp_path / "empty.npy", np.zeros((2, 2, 2)))

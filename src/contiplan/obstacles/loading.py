@@ -75,6 +75,7 @@ from contiplan.obstacles.nrrd_grid import check_voxel_count, read_nrrd
 from contiplan.obstacles.scene import (
     Box,
     Capsule,
+    CloudSource,
     Mesh,
     MeshSource,
     Obstacle,
@@ -140,36 +141,11 @@ def load_mesh(
         SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``;
             a bad or too fine ``sdf_spacing`` or ``sdf_band``.
     """
-    try:
-        import trimesh
-    except ImportError:
-        raise ContiplanError(
-            "reading mesh files needs trimesh: pip install 'contiplan[mesh]'"
-        ) from None
     path = Path(path)
     label = name or path.name
-    scale_value, offset = _transform(f"mesh {label}", scale, translate)
+    scale_value, offset = check_transform(f"mesh {label}", scale, translate)
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
-    triangles = _binary_stl(content)
-    if triangles is None:
-        try:
-            # unprocessed: the index merges vertices itself, and trimesh's merge is slow
-            loaded = trimesh.load(
-                io.BytesIO(content), file_type=path.suffix.lstrip("."), force="mesh",
-                process=False,
-            )  # fmt: skip
-        except Exception as exc:  # trimesh raises many kinds of errors for bad files
-            raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
-        faces = getattr(loaded, "faces", None)
-        if faces is None or len(faces) == 0:
-            raise FileFormatError(f"mesh file {path} has no triangles")
-        # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
-        triangles = np.asarray(loaded.vertices, dtype=float)[np.asarray(faces)]
-    elif len(triangles) == 0:
-        raise FileFormatError(f"mesh file {path} has no triangles")
-    triangles = triangles * scale_value + offset
-    if not np.all(np.isfinite(triangles)):
-        raise FileFormatError(f"mesh file {path} has non-finite vertices")
+    triangles = parse_mesh(content, path, scale_value, offset)
     digest = hashlib.sha256(content).hexdigest()
     key = (
         f"sha256={digest} scale={scale_value!r} "
@@ -188,6 +164,43 @@ def load_mesh(
         where = sdf_cache_path(path) if cache else None
         grid = cached_grid(index, solid_value, sdf_spacing, sdf_band, f"mesh {label}", where, key)
     return Mesh(triangles, solid=solid_value, name=label, index=index, source=source, sdf=grid)
+
+
+def parse_mesh(content: bytes, path: Path, scale: float, offset: np.ndarray) -> np.ndarray:
+    """The triangles (t, 3, 3), mm, of the mesh file ``path`` whose bytes are ``content``,
+    scaled by ``scale`` then moved by ``offset`` (3,) (nothing indexed).
+
+    Raises:
+        ContiplanError: trimesh is missing and the file is not binary STL.
+        FileFormatError: The bytes are not a mesh, have no triangles or non-finite vertices.
+    """
+    triangles = _binary_stl(content)
+    if triangles is None:
+        try:
+            import trimesh
+        except ImportError:
+            raise ContiplanError(
+                "reading mesh files needs trimesh: pip install 'contiplan[mesh]'"
+            ) from None
+        try:
+            # unprocessed: the index merges vertices itself, and trimesh's merge is slow
+            loaded = trimesh.load(
+                io.BytesIO(content), file_type=path.suffix.lstrip("."), force="mesh",
+                process=False,
+            )  # fmt: skip
+        except Exception as exc:  # trimesh raises many kinds of errors for bad files
+            raise FileFormatError(f"cannot read mesh file {path}: {exc}") from None
+        faces = getattr(loaded, "faces", None)
+        if faces is None or len(faces) == 0:
+            raise FileFormatError(f"mesh file {path} has no triangles")
+        # indexed directly: trimesh's `triangles` property hashes its arrays first (slow)
+        triangles = np.asarray(loaded.vertices, dtype=float)[np.asarray(faces)]
+    elif len(triangles) == 0:
+        raise FileFormatError(f"mesh file {path} has no triangles")
+    triangles = triangles * scale + offset
+    if not np.all(np.isfinite(triangles)):
+        raise FileFormatError(f"mesh file {path} has non-finite vertices")
+    return triangles
 
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
@@ -239,8 +252,22 @@ def load_points(
     """
     path = Path(path)
     label = name or path.name
-    scale_value, offset = _transform(label, scale, translate)
+    scale_value, offset = check_transform(label, scale, translate)
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    points = parse_points(content, path)
+    source = CloudSource(str(path.resolve()), hashlib.sha256(content).hexdigest(), "points",
+                         {"scale": scale_value, "translate": offset.tolist()})  # fmt: skip
+    return PointCloud(points * scale_value + offset, radius, label, source)
+
+
+def parse_points(content: bytes, path: Path) -> np.ndarray:
+    """The points (p, 3) of the point file ``path`` whose bytes are ``content`` (PLY vertices,
+    or text ``x y z`` rows).
+
+    Raises:
+        ContiplanError: trimesh is missing for a PLY file.
+        FileFormatError: Not a point file, no points, non-finite coordinates.
+    """
     try:
         if path.suffix.lower() == ".ply":
             import trimesh
@@ -260,7 +287,7 @@ def load_points(
         raise FileFormatError(f"point file {path} has no x y z points")
     if not np.all(np.isfinite(points)):
         raise FileFormatError(f"point file {path} has non-finite coordinates")
-    return PointCloud(points * scale_value + offset, radius, label)
+    return points
 
 
 def voxel_cloud(
@@ -282,6 +309,14 @@ def voxel_cloud(
     Raises:
         SceneError: Not a 3-D grid, nothing occupied, bad spacing or origin.
     """
+    return PointCloud(*voxel_balls(occupancy, spacing, origin, name), name)
+
+
+def voxel_balls(
+    occupancy: np.ndarray, spacing: object, origin: object, name: str
+) -> tuple[np.ndarray, float]:
+    """Centres (p, 3) of the occupied voxels and the radius of the balls circumscribing them
+    (mm); arguments and errors as :func:`voxel_cloud`'s."""
     grid = np.asarray(occupancy)
     if grid.ndim != 3:
         raise SceneError(f"{name}: an occupancy grid is 3-D, got shape {grid.shape}")
@@ -290,7 +325,7 @@ def voxel_cloud(
     occupied = np.argwhere(grid != 0)
     if len(occupied) == 0:
         raise SceneError(f"{name}: no voxel is occupied")
-    return PointCloud(corner + (occupied + 0.5) * steps, float(np.linalg.norm(steps)) / 2.0, name)
+    return corner + (occupied + 0.5) * steps, float(np.linalg.norm(steps)) / 2.0
 
 
 def _voxel_spacing(spacing: object, name: str) -> np.ndarray:
@@ -332,6 +367,18 @@ def load_voxels(
     path = Path(path)
     label = name or path.name
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    centres, radius, steps, corner = parse_voxels(content, path, spacing, origin, label)
+    source = CloudSource(str(path.resolve()), hashlib.sha256(content).hexdigest(), "voxels",
+                         {"spacing": steps.tolist(), "origin": corner.tolist()})  # fmt: skip
+    return PointCloud(centres, radius, label, source)
+
+
+def parse_voxels(
+    content: bytes, path: Path, spacing: object, origin: object, label: str
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """The occupied voxels of the occupancy file ``path`` whose bytes are ``content``: their
+    centres (p, 3) and balls' radius (:func:`voxel_balls`), and the spacing (3,) and origin
+    (3,) used (mm); ``spacing`` and ``origin`` as :func:`load_voxels` takes them."""
     if path.suffix.lower() == ".nrrd":
         grid, file_spacing, centre = read_nrrd(content, path)
     else:
@@ -347,17 +394,15 @@ def load_voxels(
     if spacing is None:
         raise SceneError(f"{label}: the file gives no spacing: set spacing (mm)")
     steps = _voxel_spacing(spacing, label)
+    corner = check_point((0.0, 0.0, 0.0) if origin is None else origin, f"{label}: origin")
     if centre is not None:
-        corner = centre - steps / 2.0
-        if origin is not None and not np.allclose(
-            check_point(origin, f"{label}: origin"), corner, rtol=0.0, atol=1e-9
-        ):
+        if origin is not None and not np.allclose(corner, centre - steps / 2.0, atol=1e-9):
             raise SceneError(
                 f"{label}: origin {origin!r} differs from the file's voxel corner "
-                f"{corner.tolist()} (its space origin minus half a voxel)"
+                f"{(centre - steps / 2.0).tolist()} (its space origin minus half a voxel)"
             )
-        origin = corner
-    return voxel_cloud(grid, steps, (0.0, 0.0, 0.0) if origin is None else origin, label)
+        corner = centre - steps / 2.0
+    return (*voxel_balls(grid, steps, corner, label), steps, corner)
 
 
 def _read_npy(content: bytes, path: Path) -> np.ndarray:
@@ -378,7 +423,7 @@ def _read_npy(content: bytes, path: Path) -> np.ndarray:
         raise FileFormatError(f"cannot read occupancy file {path}: {exc}") from None
 
 
-def _transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
+def check_transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
     """Validated ``scale`` (> 0) and ``translate`` (3,) of a file's points."""
     try:
         scale_value = float(scale)  # type: ignore[arg-type]

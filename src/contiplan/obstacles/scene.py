@@ -177,6 +177,23 @@ class MeshSource(NamedTuple):
     sha256: str
 
 
+class CloudSource(NamedTuple):
+    """Where a point cloud was read from, so that a drawing can read it again.
+
+    Attributes:
+        file: The point or occupancy file's absolute path.
+        sha256: SHA-256 of the file's bytes (hex), to tell a changed file.
+        table: The scene-file table it was read as: ``"points"`` or ``"voxels"``.
+        options: What it was read with: ``scale`` and ``translate`` (points), or the
+            ``spacing`` (3) and ``origin`` (3) used (voxels), mm.
+    """
+
+    file: str
+    sha256: str
+    table: str
+    options: dict
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     """A triangle mesh: a solid when closed (watertight), else a thin shell.
@@ -269,12 +286,14 @@ class PointCloud:
         points: The points, shape (p, 3), mm.
         radius: Radius of every ball, mm (>= 0).
         name: Label used in messages (the file name when loaded).
+        source: The file it was read from (set by the loaders), else None.
         index: The spatial index, built on construction.
     """
 
     points: np.ndarray
     radius: float
     name: str = "points"
+    source: CloudSource | None = None
     index: MeshIndex = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -386,7 +405,9 @@ class Scene:
         ``file`` (when loaded from one) and ``sphere`` / ``capsule`` / ``box`` lists; meshes are
         listed by name, triangle count, solid flag, the number of degenerate triangles left out
         of the index, its sampled grid's ``sdf`` spacing, band and error bound (mm) when it has
-        one and, when read from a file, its ``file``, ``scale``, ``translate`` and ``sha256``.
+        one and, when read from a file, its ``file``, ``scale``, ``translate`` and ``sha256``;
+        point clouds (``pointcloud``) by point count and radius and, when read from a file,
+        its ``file``, ``sha256``, ``table`` (points or voxels) and the options it was read with.
         """
         data: dict = {"name": self.name, "safe_distance": self.safe_distance}
         if self.file is not None:
@@ -401,6 +422,10 @@ class Scene:
                 entry = {"center": obstacle.center.tolist(), "size": obstacle.size.tolist()}
             elif isinstance(obstacle, PointCloud):
                 entry = {"points": len(obstacle.points), "radius": obstacle.radius}
+                source = obstacle.source
+                if source is not None:
+                    entry |= {"file": source.file, "sha256": source.sha256,
+                              "table": source.table, **source.options}  # fmt: skip
             else:
                 entry = {"triangles": len(obstacle.triangles), "solid": obstacle.solid,
                          "degenerate": obstacle.index.degenerate}  # fmt: skip

@@ -10,7 +10,15 @@ from __future__ import annotations
 import numpy as np
 
 from contiplan.paths.polyline import nearest_points
-from contiplan.viz.shapes import BROWSER_TRIANGLES, Box, Capsule, MeshShape, Shape, Sphere
+from contiplan.viz.shapes import (
+    BROWSER_TRIANGLES,
+    Box,
+    Capsule,
+    MeshShape,
+    PointsShape,
+    Shape,
+    Sphere,
+)
 
 Mesh = tuple[np.ndarray, np.ndarray]
 
@@ -140,9 +148,12 @@ def merge_meshes(meshes: list[Mesh]) -> Mesh:
 
 def shape_mesh(shape: Shape, max_triangles: int = BROWSER_TRIANGLES) -> Mesh:
     """Triangle mesh of an obstacle (a capsule as a tube with two spheres; a mesh decimated to
-    at most ``max_triangles``, see :func:`contiplan.viz.shapes.decimate`)."""
+    at most ``max_triangles``, see :func:`contiplan.viz.shapes.decimate`; a point cloud as
+    octahedra, see :func:`points_mesh`)."""
     if isinstance(shape, MeshShape):
         return shape.drawn(max_triangles)
+    if isinstance(shape, PointsShape):
+        return points_mesh(shape, max_triangles)
     if isinstance(shape, Sphere):
         return sphere_mesh(shape.center, shape.radius)
     if isinstance(shape, Capsule):
@@ -154,6 +165,23 @@ def shape_mesh(shape: Shape, max_triangles: int = BROWSER_TRIANGLES) -> Mesh:
     if isinstance(shape, Box):
         return box_mesh(shape.center, shape.size)
     raise TypeError(f"not an obstacle primitive: {shape!r}")
+
+
+_OCTAHEDRON = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+_OCTAHEDRON_FACES = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                              [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])  # fmt: skip
+
+
+def points_mesh(shape: PointsShape, max_triangles: int = BROWSER_TRIANGLES) -> Mesh:
+    """A point cloud as octahedra of its balls' radius (of 1/200 of its box when the radius is
+    0) at most ``max_triangles // 8`` of its points
+    (:func:`contiplan.viz.shapes.thin_points`)."""
+    points = shape.drawn(max(1, max_triangles // len(_OCTAHEDRON_FACES)))
+    lower, upper = shape.bounds
+    size = shape.radius or float(np.max(upper - lower)) / 200.0 or 1.0
+    vertices = (points[:, None, :] + size * _OCTAHEDRON).reshape(-1, 3)
+    offsets = np.arange(len(points))[:, None, None] * len(_OCTAHEDRON)
+    return vertices, (_OCTAHEDRON_FACES + offsets).reshape(-1, 3)
 
 
 def shape_outline_xy(shape: Shape) -> np.ndarray:

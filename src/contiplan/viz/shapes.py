@@ -5,15 +5,18 @@ The viewer and the figures draw a plain tuple of the obstacle layer's own primit
 validators) and of :class:`MeshShape`; :func:`shapes_from_scene` builds it from the ``scene``
 entry a result file may carry (docs/conventions.md#scene-file: ``[[sphere]]`` with ``center``,
 ``radius``; ``[[capsule]]`` with ``a``, ``b``, ``radius``; ``[[box]]`` with ``center``, ``size``;
-``[[mesh]]`` with ``file``, ``scale``, ``translate``, ``sha256``), so hooking up another source
-of obstacles means producing that list. A mesh is read again from its file (through
-:func:`contiplan.obstacles.loading.load_mesh`) and decimated for drawing; a mesh whose file is
-missing, changed (another SHA-256) or not named (files written before the field existed) is
-left out with one notice on stderr, never failing the drawing. Lengths in mm.
+``[[mesh]]`` with ``file``, ``scale``, ``translate``, ``sha256``; ``[[pointcloud]]`` with
+``file``, ``sha256``, ``table`` and its options), so hooking up another source of obstacles
+means producing that list. A mesh or point cloud is read again from its file, once its bytes'
+SHA-256 is checked against the result's (before anything is parsed), and decimated for drawing
+(no spatial index is built); one whose file is missing, changed (another SHA-256) or not named
+(files written before the field existed) is left out with one notice on stderr, never failing
+the drawing. Lengths in mm.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import sys
@@ -26,11 +29,15 @@ import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError, SceneError
 from contiplan.obstacles.scene import Box, Capsule, Primitive, Sphere
+from contiplan.safe_io import read_input_bytes
 
 # Triangles kept for drawing a mesh: the browser viewer draws up to BROWSER_TRIANGLES,
 # matplotlib (which sorts and draws every polygon on the CPU) up to FIGURE_TRIANGLES.
 BROWSER_TRIANGLES = 20_000
 FIGURE_TRIANGLES = 5_000
+# Points kept for drawing a point cloud (each drawn as an octahedron of 8 triangles).
+BROWSER_POINTS = BROWSER_TRIANGLES // 8
+FIGURE_POINTS = FIGURE_TRIANGLES // 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,7 +77,38 @@ class MeshShape:
         return self._drawn[max_triangles]
 
 
-Shape = Sphere | Capsule | Box | MeshShape
+@dataclass(frozen=True, eq=False)
+class PointsShape:
+    """A point cloud (or occupied voxels) as drawn: its balls' centres and radius.
+
+    Attributes:
+        points: The centres, shape (p, 3), mm.
+        radius: The balls' radius, mm.
+        name: Label.
+        lower: Lower corner (3,) of the balls' bounding box, mm.
+        upper: Upper corner (3,) of the balls' bounding box, mm.
+    """
+
+    points: np.ndarray
+    radius: float
+    name: str
+    lower: np.ndarray
+    upper: np.ndarray
+    _drawn: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box ``(lower, upper)`` of the balls, each (3,), mm."""
+        return self.lower, self.upper
+
+    def drawn(self, max_points: int) -> np.ndarray:
+        """At most ``max_points`` of the points (:func:`thin_points`), computed once per budget."""
+        if max_points not in self._drawn:
+            self._drawn[max_points] = thin_points(self.points, max_points)
+        return self._drawn[max_points]
+
+
+Shape = Sphere | Capsule | Box | MeshShape | PointsShape
 
 _BUILDERS = {
     "sphere": lambda t: Sphere(t["center"], t["radius"], str(t.get("name", "sphere"))),
@@ -80,6 +118,27 @@ _BUILDERS = {
 # Plural table names are accepted too, as a JSON writer may name its lists.
 _ALIASES = {"sphere": "sphere", "spheres": "sphere", "capsule": "capsule", "capsules": "capsule"}
 _ALIASES |= {"box": "box", "boxes": "box", "mesh": "mesh", "meshes": "mesh"}
+_ALIASES |= {"pointcloud": "pointcloud", "pointclouds": "pointcloud"}
+
+
+def thin_points(points: np.ndarray, max_points: int) -> np.ndarray:
+    """At most ``max_points`` of ``points`` (p, 3): the first point in each cubic cell of the
+    bounding box, ``n`` cells along its longest edge, ``n`` shrinking from
+    ``ceil(max_points ** (1/2))`` (scans are surfaces) until the count fits."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(points) <= max_points:
+        return points
+    lower = points.min(axis=0)
+    extent = float((points.max(axis=0) - lower).max()) or 1.0
+    cells = math.ceil(math.sqrt(max_points))
+    while True:
+        keys = np.minimum(np.floor((points - lower) / (extent / cells)), cells - 1)
+        keys = keys.astype(np.int64)
+        _, first = np.unique((keys[:, 0] * cells + keys[:, 1]) * cells + keys[:, 2],
+                             return_index=True)  # fmt: skip
+        if len(first) <= max_points or cells == 1:
+            return points[np.sort(first)]
+        cells = min(cells - 1, max(1, int(cells * math.sqrt(max_points / len(first)))))
 
 
 def decimate(
@@ -150,34 +209,78 @@ def mesh_shape(entry: Mapping[str, Any], base_dir: str | os.PathLike = ".") -> M
     Returns:
         The mesh, decimated to :data:`BROWSER_TRIANGLES`, or None when it is left out.
     """
-    from contiplan.obstacles.loading import load_mesh
+    from contiplan.obstacles.loading import check_transform, parse_mesh
 
     name = str(entry.get("name", "mesh"))
-    file = entry.get("file")
-    if not isinstance(file, str):
-        return _left_out(name, "the result file does not name its file (written before meshes "
-                         "were drawn)")  # fmt: skip
-    path = Path(base_dir) / file  # an absolute file stays as it is
+    content, path = _checked_bytes(entry, base_dir, "mesh", name)
+    if content is None:
+        return None
     try:
-        mesh = load_mesh(path, entry.get("scale", 1.0), entry.get("translate", (0.0, 0.0, 0.0)),
-                         name, solid=False)  # fmt: skip
+        scale, offset = check_transform(name, entry.get("scale", 1.0),
+                                   entry.get("translate", (0.0, 0.0, 0.0)))  # fmt: skip
+        triangles = parse_mesh(content, path, scale, offset)
     except ContiplanError as exc:
-        return _left_out(name, str(exc))
-    expected = entry.get("sha256")
-    if mesh.source is not None and expected is not None and mesh.source.sha256 != expected:
-        return _left_out(name, f"{path} changed since the run (SHA-256 {mesh.source.sha256[:12]}"
-                         f"..., the result file names {str(expected)[:12]}...)")  # fmt: skip
-    vertices = mesh.triangles.reshape(-1, 3)
+        return _left_out("mesh", name, str(exc))
+    vertices = triangles.reshape(-1, 3)
     faces = np.arange(len(vertices)).reshape(-1, 3)
     if len(faces) <= BROWSER_TRIANGLES:  # shared corners once (decimating merges them anyway)
         vertices, faces = np.unique(vertices, axis=0, return_inverse=True)
+    lower, upper = vertices.min(axis=0), vertices.max(axis=0)
     vertices, faces, _ = decimate(vertices, faces.reshape(-1, 3), BROWSER_TRIANGLES)
-    lower, upper = mesh.bounds
-    return MeshShape(vertices, faces, name, len(mesh.triangles), lower, upper)
+    return MeshShape(vertices, faces, name, len(triangles), lower, upper)
 
 
-def _left_out(name: str, why: str) -> None:
-    print(f"contiplan: mesh {name!r} is not drawn: {why}", file=sys.stderr)
+def points_shape(entry: Mapping[str, Any], base_dir: str | os.PathLike = ".") -> PointsShape | None:
+    """The point cloud a result file's ``[[pointcloud]]`` entry names, read as its ``table``
+    (``points`` or ``voxels``) with its options, thinned to :data:`BROWSER_POINTS`; left out
+    with a notice as :func:`mesh_shape` says."""
+    from contiplan.obstacles.loading import check_transform, parse_points, parse_voxels
+
+    name = str(entry.get("name", "points"))
+    content, path = _checked_bytes(entry, base_dir, "point cloud", name)
+    if content is None:
+        return None
+    try:
+        if entry.get("table") == "voxels":
+            points, radius, _, _ = parse_voxels(content, path, entry.get("spacing"),
+                                                entry.get("origin"), name)  # fmt: skip
+        else:
+            scale, offset = check_transform(name, entry.get("scale", 1.0),
+                                       entry.get("translate", (0.0, 0.0, 0.0)))  # fmt: skip
+            points = parse_points(content, path) * scale + offset
+            radius = float(entry.get("radius", 0.0))
+    except (ContiplanError, TypeError, ValueError) as exc:
+        return _left_out("point cloud", name, str(exc))
+    lower, upper = points.min(axis=0) - radius, points.max(axis=0) + radius
+    return PointsShape(thin_points(points, BROWSER_POINTS), radius, name, lower, upper)
+
+
+def _checked_bytes(
+    entry: Mapping[str, Any], base_dir: str | os.PathLike, kind: str, name: str
+) -> tuple[bytes | None, Path]:
+    """The bytes of the entry's ``file`` when their SHA-256 is the entry's ``sha256`` (or it
+    names none), else ``None`` after a notice."""
+    file = entry.get("file")
+    if not isinstance(file, str):
+        _left_out(kind, name, "the result file does not name its file (written before "
+                  "obstacle files were drawn)")  # fmt: skip
+        return None, Path()
+    path = Path(base_dir) / file  # an absolute file stays as it is
+    try:
+        content = read_input_bytes(path, "mesh file")
+    except ContiplanError as exc:
+        _left_out(kind, name, str(exc))
+        return None, path
+    digest, expected = hashlib.sha256(content).hexdigest(), entry.get("sha256")
+    if expected is not None and digest != expected:
+        _left_out(kind, name, f"{path} changed since the run (SHA-256 {digest[:12]}..., the result "
+                  f"file names {str(expected)[:12]}...)")  # fmt: skip
+        return None, path
+    return content, path
+
+
+def _left_out(kind: str, name: str, why: str) -> None:
+    print(f"contiplan: {kind} {name!r} is not drawn: {why}", file=sys.stderr)
     return None
 
 
@@ -186,6 +289,8 @@ def _shape_from_table(kind: str, table: object, base_dir: str | os.PathLike) -> 
         raise FileFormatError(f"scene {kind} entry must be a table, got {table!r}")
     if kind == "mesh":
         return mesh_shape(table, base_dir)
+    if kind == "pointcloud":
+        return points_shape(table, base_dir)
     try:
         return _BUILDERS[kind](table)
     except KeyError as exc:
@@ -230,7 +335,7 @@ def shapes_from_scene(scene: object, base_dir: str | os.PathLike = ".") -> tuple
             if kind is None:
                 raise FileFormatError(
                     f"scene entry of unknown type {entry.get('type', entry.get('kind'))!r}"
-                    " (known: sphere, capsule, box, mesh)"
+                    " (known: sphere, capsule, box, mesh, pointcloud)"
                 )
             shapes.append(_shape_from_table(kind, entry, base_dir))
         return tuple(s for s in shapes if s is not None)
