@@ -12,7 +12,8 @@ over the repeats (the shared machine preempts single steps by milliseconds; a pr
 rarely slow in every repeat); the index's memory against the mesh's own triangle array. Then
 the same mesh with a sampled distance grid (``sdf = {spacing, band}``, docs/obstacles.md), in the
 same run: its build time (the first load, the index then coming from its cache), its load from
-the cache, its memory, and the step times with it.
+the cache, its memory, the step times with it, and the CPU time of one point's distance near the
+surface, grid against tree.
 
 Goals (issue 17) at 1.3 M triangles: PAHF + adjustment median <= 50 us and p99 <= 300 us,
 pahf-refine median <= 150 us, load <= 30 s first and <= 3 s from the cache, index memory
@@ -38,7 +39,7 @@ from contiplan.io import atomic_write_bytes
 from contiplan.kinematics.pcc import backbone_points
 from contiplan.kinematics.robot import load_robot
 from contiplan.metrics import SAMPLES_PER_SEGMENT, reference_track
-from contiplan.obstacles import Scene, Sphere, load_scene
+from contiplan.obstacles import Scene, Sphere, load_scene, point_distances
 from contiplan.obstacles.bvh import cache_path
 from contiplan.obstacles.sdf import sdf_cache_path
 from contiplan.paths.path import Path
@@ -123,6 +124,22 @@ def measure(robot, path: Path, scene: Scene, repeats: int) -> dict[str, float]:
     }
 
 
+def query_us(scene: Scene, centre: np.ndarray, band: float, repeats: int) -> float:
+    """Median CPU time (us) of one point's signed distance (no bound) over 20,000 points 0 to
+    ``band - 2 mm`` outside the ball's surface (the grid's range, where bodies come near)."""
+    rng = np.random.default_rng(0)
+    direction = rng.normal(size=(20_000, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    points = centre + direction * (BALL_RADIUS_MM + rng.uniform(0, band - 2.0, (20_000, 1)))
+    point_distances(scene, points[:10])  # compile
+    times = []
+    for _ in range(repeats):
+        tic = time.process_time()
+        point_distances(scene, points)
+        times.append((time.process_time() - tic) / len(points) * 1e6)
+    return float(np.median(times))
+
+
 def write_figure(rows: list[dict], primitive: dict[str, float], out: FilePath) -> None:
     import matplotlib
 
@@ -182,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
                    "load_cached_s": cached,
                    "memory_ratio": mesh.index.nbytes / mesh.triangles.nbytes}  # fmt: skip
             row.update(measure(robot, path, scene, args.repeats))
+            row["query_us"] = query_us(scene, centre, args.sdf_band, args.repeats)
             rows.append(row)
             print(f"{row['triangles']:>9} triangles: PAHF {row['pahf_median_us']:.0f} us, "
                   f"refine {row['refine_median_us']:.0f} us", file=sys.stderr)  # fmt: skip
@@ -195,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
                        "error_mm": grid.error, "grid_build_s": first, "grid_cached_s": cached,
                        "grid_mib": grid.values.nbytes / 2**20}  # fmt: skip
                 row.update(measure(robot, path, scene, args.repeats))
+                row["query_us"] = query_us(scene, centre, args.sdf_band, args.repeats)
                 sdf_rows.append(row)
     table = [{"triangles": "sphere primitive", "load first (s)": "-", "load cached (s)": "-",
               "index memory": "-", "PAHF median / primitive's": "1.00x",
@@ -230,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
              "grid build (s)": f"{r['grid_build_s']:.2f}",
              "grid cached load (s)": f"{r['grid_cached_s']:.2f}",
              "grid memory (MiB)": f"{r['grid_mib']:.1f}",
+             "point query near the surface, grid / tree (us)":
+                 f"{r['query_us']:.3f} / {exact[r['triangles']]['query_us']:.3f}",
              "PAHF median (us)": f"{r['pahf_median_us']:.1f}",
              "PAHF median, tree (us)": f"{exact[r['triangles']]['pahf_median_us']:.1f}",
              "PAHF p99 (us)": f"{r['pahf_p99_us']:.0f}",

@@ -127,3 +127,11 @@ def test_changed_files_are_checked_before_they_are_parsed(tmp_path, capsys, monk
     assert "mesh 'ball.stl' is not drawn" in notices[0]
     assert "point cloud 'scan.xyz' is not drawn" in notices[1]
     assert [type(s).__name__ for s in run.obstacles] == ["PointsShape"]
+
+
+def test_animation_draws_the_clouds(cloud_result, tmp_path):
+    """animate writes its frames with the clouds in the scene."""
+    from contiplan.viz.animation import animate_result
+
+    out = animate_result(load_run(cloud_result), tmp_path / "run.gif", max_frames=2, dpi=40)
+    assert out.stat().st_size > 0
