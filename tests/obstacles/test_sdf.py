@@ -253,3 +253,21 @@ def test_two_meshes_with_grids_and_one_without():
     together, _, index = point_distances(Scene((first, plain, second)), points)
     np.testing.assert_array_equal(together, alone.min(axis=0))
     assert set(np.unique(index)) == {0, 1, 2}
+
+
+def test_the_interpolation_bound_is_tight():
+    """A tiny closed tetrahedron at a cell's centre: the interpolated distance there is nearly
+    (sqrt 3 / 2) h above the exact one (the bound cannot be lowered), and within it."""
+    h, e = 1.0, 1e-3
+    tiny = e * np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0],
+                         [-1.0, -1.0, 1.0]])  # fmt: skip
+    faces = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    mesh = Mesh(tiny[faces])
+    # the grid starts at the box's corner (-e) less the band: 0 is then a cell centre
+    grid = build_grid(mesh.index, True, h, 2.5 * h - e)
+    np.testing.assert_allclose(grid.origin, -2.5 * h)
+    at = np.zeros((1, 3))
+    exact = point_distances(Scene((mesh,)), at)[0][0]
+    sampled = point_distances(Scene((Mesh(mesh.triangles, index=mesh.index, sdf=grid),)), at)
+    interpolated = sampled[0][0] + grid.error
+    assert 0.99 * math.sqrt(3) / 2 * h < interpolated - exact <= grid.error
