@@ -42,7 +42,13 @@ radius = 5.0
 def write_scene(folder):
     trimesh.creation.icosphere(subdivisions=4, radius=10.0).export(folder / "ball.stl")
     trimesh.creation.box(extents=(10.0, 10.0, 10.0)).export(folder / "box.obj")
-    (folder / "scene.toml").write_text(SCENE_TEXT, encoding="utf-8")
+    return track_scene(folder, SCENE_TEXT)
+
+
+def track_scene(folder, scene_text):
+    """``contiplan track --obstacles`` with ``scene_text`` as ``folder/scene.toml``: the
+    result file."""
+    (folder / "scene.toml").write_text(scene_text, encoding="utf-8")
     out = folder / "result.json"
     args = ["track", "--robot", "sim3", "--path", PATH4, "--planner", "pahf",
             "--obstacles", str(folder / "scene.toml"), "--out", str(out)]  # fmt: skip

@@ -8,12 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from contiplan.cli import main
 from contiplan.obstacles import loading
 from contiplan.viz.figures import result_figure
 from contiplan.viz.run import load_run
 from contiplan.viz.shapes import BROWSER_POINTS, FIGURE_POINTS, PointsShape, thin_points
-from tests.viz.test_meshes import PATH4
+from tests.viz.test_meshes import track_scene
 
 trimesh = pytest.importorskip("trimesh")
 nrrd = pytest.importorskip("nrrd")
@@ -31,17 +30,12 @@ def write_scene(folder):
     nrrd.write(str(folder / "occ.nrrd"), grid, {"space directions": np.diag([2.0, 2.0, 2.0]),
                                                "space origin": [150.0, 150.0, 100.0]})  # fmt: skip
     trimesh.creation.icosphere(subdivisions=2, radius=10.0).export(folder / "ball.stl")
-    (folder / "scene.toml").write_text(
+    return track_scene(
+        folder,
         'safe_distance = 5.0\n[[points]]\nfile = "scan.xyz"\nradius = 0.5\n'
         '[[voxels]]\nfile = "occ.nrrd"\n'
         '[[mesh]]\nfile = "ball.stl"\ntranslate = [150.0, 0.0, 100.0]\n',
-        encoding="utf-8",
     )
-    out = folder / "result.json"
-    args = ["track", "--robot", "sim3", "--path", PATH4, "--planner", "pahf",
-            "--obstacles", str(folder / "scene.toml"), "--out", str(out)]  # fmt: skip
-    assert main(args) == 0
-    return out
 
 
 @pytest.fixture(scope="module")
