@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import stat
 
 import numpy as np
 import pytest
@@ -271,3 +274,24 @@ def test_the_interpolation_bound_is_tight():
     sampled = point_distances(Scene((Mesh(mesh.triangles, index=mesh.index, sdf=grid),)), at)
     interpolated = sampled[0][0] + grid.error
     assert 0.99 * math.sqrt(3) / 2 * h < interpolated - exact <= grid.error
+
+
+def test_fifo_or_folder_in_the_grid_cache_place(tmp_path, count_grid_builds):
+    """A FIFO where the grid's cache would be (a plain read would block) or a folder there:
+    the grid is built, the mesh loads, and the FIFO or folder is left as it was."""
+    stl = export_sphere(tmp_path / "ball.stl")
+    where = sdf_cache_path(stl)
+    os.mkfifo(where)
+    previous = signal.signal(signal.SIGALRM, lambda *_: pytest.fail("reading the FIFO blocked"))
+    signal.alarm(20)
+    try:
+        mesh = load_mesh(stl, sdf_spacing=1.0)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert count_grid_builds == [1.0] and stat.S_ISFIFO(os.lstat(where).st_mode)
+    assert point_distances(Scene((mesh,)), np.zeros((1, 3)))[0][0] < -9.0
+    where.unlink()
+    where.mkdir()
+    assert load_mesh(stl, sdf_spacing=1.0).sdf is not None and where.is_dir()
+    assert count_grid_builds == [1.0, 1.0]
