@@ -1,5 +1,5 @@
 """Reading scenes from TOML files, triangle meshes (STL/OBJ/PLY...), point clouds (PLY/XYZ) and
-occupancy grids (NumPy) (docs/conventions.md#scene-file).
+occupancy grids (NumPy, NRRD) (docs/conventions.md#scene-file).
 
 A scene file::
 
@@ -25,6 +25,7 @@ A scene file::
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
     solid = true                             # optional: true requires a closed mesh
+    sdf = { spacing = 0.5, band = 10.0 }     # optional: a sampled distance grid, mm
 
     [[points]]                               # a point cloud: the union of balls
     file = "scan.xyz"                        # PLY (vertices), or text: x y z per line
@@ -32,17 +33,21 @@ A scene file::
     scale = 1.0                              # optional, applied first
     translate = [0.0, 0.0, 0.0]              # optional, mm
 
-    [[voxels]]                               # an occupancy grid (.npy, 3-D, nonzero = occupied)
+    [[voxels]]                               # occupancy: .npy or .nrrd, 3-D, nonzero = occupied
     file = "occupancy.npy"
-    spacing = 2.0                            # voxel edge, mm, required
-    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm
+    spacing = 2.0                            # voxel edge(s), mm: required for .npy; for .nrrd
+                                             # from its header, and checked if given too
+    origin = [0.0, 0.0, 0.0]                 # optional: corner of voxel [0, 0, 0], mm (.nrrd: from
+                                             # its space origin, and checked if given too)
 
 Meshes are read with trimesh (the ``mesh`` extra); the clearance kernels do not need it. A mesh
 is a solid when it is closed and a thin shell otherwise; ``solid = true`` makes an open mesh an
 error, ``solid = false`` makes a closed one a shell. Its spatial index
 (:mod:`contiplan.obstacles.bvh`) is cached next to the file as ``<file>.contiplan-bvh.npz``,
 keyed by the SHA-256 of the file's bytes, ``scale`` and ``translate``; a cache that does not
-match is rebuilt (and rewritten), one that cannot be written is skipped.
+match is rebuilt (and rewritten), one that cannot be written is skipped. Its sampled distance
+grid (``sdf``, :mod:`contiplan.obstacles.sdf`) is cached likewise as
+``<file>.contiplan-sdf.npz``, keyed by the same and its spacing and band.
 """
 
 from __future__ import annotations
@@ -66,9 +71,11 @@ from contiplan.obstacles.bvh import (
     read_cached_index,
     write_cached_index,
 )
+from contiplan.obstacles.nrrd_grid import check_voxel_count, read_nrrd
 from contiplan.obstacles.scene import (
     Box,
     Capsule,
+    CloudSource,
     Mesh,
     MeshSource,
     Obstacle,
@@ -78,13 +85,14 @@ from contiplan.obstacles.scene import (
     check_point,
     check_size,
 )
+from contiplan.obstacles.sdf import cached_grid, sdf_cache_path
 from contiplan.safe_io import read_input_bytes, read_input_text
 
 _TABLE_KEYS: dict[str, set[str]] = {
     "sphere": {"center", "radius", "name"},
     "capsule": {"a", "b", "radius", "name"},
     "box": {"center", "size", "name"},
-    "mesh": {"file", "scale", "translate", "name", "solid"},
+    "mesh": {"file", "scale", "translate", "name", "solid", "sdf"},
     "points": {"file", "radius", "scale", "translate", "name"},
     "voxels": {"file", "spacing", "origin", "name"},
 }
@@ -95,7 +103,7 @@ _REQUIRED: dict[str, set[str]] = {
     "box": {"center", "size"},
     "mesh": {"file"},
     "points": {"file", "radius"},
-    "voxels": {"file", "spacing"},
+    "voxels": {"file"},
 }
 
 
@@ -106,6 +114,8 @@ def load_mesh(
     name: str | None = None,
     solid: bool | None = None,
     cache: bool = True,
+    sdf_spacing: float | None = None,
+    sdf_band: float | None = None,
 ) -> Mesh:
     """Read a triangle mesh file (STL, OBJ, PLY, OFF, ...) with trimesh, and index it.
 
@@ -117,27 +127,61 @@ def load_mesh(
         solid: ``True``: the mesh must be closed (a solid); ``False``: a thin shell; ``None``:
             a solid when closed.
         cache: Read and write the index cache next to the file (see the module docstring).
+        sdf_spacing: When given, also sample a distance grid of this spacing (mm) that the
+            clearance then uses (:mod:`contiplan.obstacles.sdf`; cached like the index).
+        sdf_band: The grid's band, mm (distances clamped to it; >= 2 spacings; default
+            the larger of 20 mm and 2 spacings).
 
     Returns:
-        A :class:`Mesh` with its index.
+        A :class:`Mesh` with its index (and grid).
 
     Raises:
         ContiplanError: trimesh is missing (``pip install 'contiplan[mesh]'``).
         FileFormatError: The file is missing, unreadable or has no triangles.
-        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``.
+        SceneError: ``solid`` is true but the mesh is not closed; bad ``scale``/``translate``;
+            a bad or too fine ``sdf_spacing`` or ``sdf_band``.
     """
-    try:
-        import trimesh
-    except ImportError:
-        raise ContiplanError(
-            "reading mesh files needs trimesh: pip install 'contiplan[mesh]'"
-        ) from None
     path = Path(path)
     label = name or path.name
-    scale_value, offset = _transform(f"mesh {label}", scale, translate)
+    scale_value, offset = check_transform(f"mesh {label}", scale, translate)
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    triangles = parse_mesh(content, path, scale_value, offset)
+    digest = hashlib.sha256(content).hexdigest()
+    key = (
+        f"sha256={digest} scale={scale_value!r} "
+        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
+    )
+    index = _cached_index(cache_path(path) if cache else None, key, triangles)
+    source = MeshSource(str(path.resolve()), scale_value, tuple(float(v) for v in offset), digest)
+    if solid and not index.closed:
+        raise SceneError(
+            f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
+            "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
+        )
+    solid_value = index.closed if solid is None else bool(solid)
+    grid = None
+    if sdf_spacing is not None:
+        where = sdf_cache_path(path) if cache else None
+        grid = cached_grid(index, solid_value, sdf_spacing, sdf_band, f"mesh {label}", where, key)
+    return Mesh(triangles, solid=solid_value, name=label, index=index, source=source, sdf=grid)
+
+
+def parse_mesh(content: bytes, path: Path, scale: float, offset: np.ndarray) -> np.ndarray:
+    """The triangles (t, 3, 3), mm, of the mesh file ``path`` whose bytes are ``content``,
+    scaled by ``scale`` then moved by ``offset`` (3,) (nothing indexed).
+
+    Raises:
+        ContiplanError: trimesh is missing and the file is not binary STL.
+        FileFormatError: The bytes are not a mesh, have no triangles or non-finite vertices.
+    """
     triangles = _binary_stl(content)
     if triangles is None:
+        try:
+            import trimesh
+        except ImportError:
+            raise ContiplanError(
+                "reading mesh files needs trimesh: pip install 'contiplan[mesh]'"
+            ) from None
         try:
             # unprocessed: the index merges vertices itself, and trimesh's merge is slow
             loaded = trimesh.load(
@@ -153,19 +197,10 @@ def load_mesh(
         triangles = np.asarray(loaded.vertices, dtype=float)[np.asarray(faces)]
     elif len(triangles) == 0:
         raise FileFormatError(f"mesh file {path} has no triangles")
-    triangles = triangles * scale_value + offset
+    triangles = triangles * scale + offset
     if not np.all(np.isfinite(triangles)):
         raise FileFormatError(f"mesh file {path} has non-finite vertices")
-    digest = hashlib.sha256(content).hexdigest()
-    index = _cached_index(path, digest, scale_value, offset, triangles, cache)
-    source = MeshSource(str(path.resolve()), scale_value, tuple(float(v) for v in offset), digest)
-    if solid and not index.closed:
-        raise SceneError(
-            f"mesh {label} is not closed ({index.open_edges} edges not shared by exactly two "
-            "triangles) but solid = true; repair it, or drop solid to use it as a thin shell"
-        )
-    return Mesh(triangles, solid=index.closed if solid is None else bool(solid), name=label,
-                index=index, source=source)  # fmt: skip
+    return triangles
 
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
@@ -183,21 +218,13 @@ def _binary_stl(content: bytes) -> np.ndarray | None:
     return records["vertices"].astype(float)
 
 
-def _cached_index(
-    path: Path, digest: str, scale: float, offset: np.ndarray, triangles: np.ndarray,
-    cache: bool,
-) -> MeshIndex:  # fmt: skip
-    """The mesh's index from its cache when that was made for these bytes (their SHA-256
-    ``digest``) and options, else built (and cached when the folder is writable)."""
-    key = (
-        f"sha256={digest} scale={scale!r} "
-        f"translate={[float(v) for v in offset]!r} version={INDEX_VERSION} leaf={LEAF_SIZE}"
-    )
-    where = cache_path(path)
-    index = read_cached_index(where, key, triangles) if cache else None
+def _cached_index(where: Path | None, key: str, triangles: np.ndarray) -> MeshIndex:
+    """The mesh's index from the cache ``where`` when that was made under ``key`` (the file's
+    SHA-256 and the options), else built (and cached there when given and writable)."""
+    index = read_cached_index(where, key, triangles) if where is not None else None
     if index is None:
         index = build_index(triangles)
-        if cache:
+        if where is not None:
             write_cached_index(where, key, index)
     return index
 
@@ -225,8 +252,22 @@ def load_points(
     """
     path = Path(path)
     label = name or path.name
-    scale_value, offset = _transform(label, scale, translate)
+    scale_value, offset = check_transform(label, scale, translate)
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    points = parse_points(content, path)
+    source = CloudSource(str(path.resolve()), hashlib.sha256(content).hexdigest(), "points",
+                         {"scale": scale_value, "translate": offset.tolist()})  # fmt: skip
+    return PointCloud(points * scale_value + offset, radius, label, source)
+
+
+def parse_points(content: bytes, path: Path) -> np.ndarray:
+    """The points (p, 3) of the point file ``path`` whose bytes are ``content`` (PLY vertices,
+    or text ``x y z`` rows).
+
+    Raises:
+        ContiplanError: trimesh is missing for a PLY file.
+        FileFormatError: Not a point file, no points, non-finite coordinates.
+    """
     try:
         if path.suffix.lower() == ".ply":
             import trimesh
@@ -246,51 +287,125 @@ def load_points(
         raise FileFormatError(f"point file {path} has no x y z points")
     if not np.all(np.isfinite(points)):
         raise FileFormatError(f"point file {path} has non-finite coordinates")
-    return PointCloud(points * scale_value + offset, radius, label)
+    return points
 
 
 def voxel_cloud(
-    occupancy: np.ndarray, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
+    occupancy: np.ndarray, spacing: object, origin: object = (0.0, 0.0, 0.0), name: str = "voxels"
 ) -> PointCloud:
     """An occupancy grid as obstacle: balls circumscribing the occupied voxels.
 
-    The union covers every occupied voxel and reaches at most ``(sqrt(3) - 1) / 2 * spacing``
-    (0.37 voxel) beyond it: clearances are conservative by at most that.
+    The union covers every occupied voxel and reaches at most ``(|s| - min(s)) / 2`` beyond it
+    (``s`` the voxel's edges; ``(sqrt(3) - 1) / 2 * spacing``, 0.37 voxel, for a cube):
+    clearances are conservative by at most that.
 
     Args:
         occupancy: 3-D array, nonzero where occupied; index ``[i, j, k]`` is the voxel whose
             centre is ``origin + (i + 0.5, j + 0.5, k + 0.5) * spacing``.
-        spacing: Voxel edge, mm (> 0).
+        spacing: Voxel edge, mm (> 0): one number, or one an axis (3,).
         origin: Corner of voxel ``[0, 0, 0]`` (3,), mm.
         name: Label.
 
     Raises:
         SceneError: Not a 3-D grid, nothing occupied, bad spacing or origin.
     """
+    return PointCloud(*voxel_balls(occupancy, spacing, origin, name), name)
+
+
+def voxel_balls(
+    occupancy: np.ndarray, spacing: object, origin: object, name: str
+) -> tuple[np.ndarray, float]:
+    """Centres (p, 3) of the occupied voxels and the radius of the balls circumscribing them
+    (mm); arguments and errors as :func:`voxel_cloud`'s."""
     grid = np.asarray(occupancy)
     if grid.ndim != 3:
         raise SceneError(f"{name}: an occupancy grid is 3-D, got shape {grid.shape}")
-    step = check_size(spacing, f"{name}: spacing")
-    if step <= 0:
-        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    steps = _voxel_spacing(spacing, name)
     corner = check_point(origin, f"{name}: origin")
     occupied = np.argwhere(grid != 0)
     if len(occupied) == 0:
         raise SceneError(f"{name}: no voxel is occupied")
-    return PointCloud(corner + (occupied + 0.5) * step, step * math.sqrt(3.0) / 2.0, name)
+    return corner + (occupied + 0.5) * steps, float(np.linalg.norm(steps)) / 2.0
+
+
+def _voxel_spacing(spacing: object, name: str) -> np.ndarray:
+    """Voxel edges (3,), mm, each positive, from one number or three."""
+    values = np.atleast_1d(np.asarray(spacing, dtype=object))
+    if values.shape not in ((1,), (3,)):
+        raise SceneError(f"{name}: spacing must be one number or three, got {spacing!r}")
+    steps = np.array([check_size(v, f"{name}: spacing") for v in values]) * np.ones(3)
+    if np.any(steps <= 0):
+        raise SceneError(f"{name}: spacing must be positive, got {spacing!r}")
+    return steps
 
 
 def load_voxels(
-    path: str | Path, spacing: float, origin: object = (0.0, 0.0, 0.0), name: str | None = None
+    path: str | Path,
+    spacing: object = None,
+    origin: object = None,
+    name: str | None = None,
 ) -> PointCloud:
-    """Read an occupancy grid from a ``.npy`` file (see :func:`voxel_cloud`).
+    """Read an occupancy grid from a ``.npy`` or ``.nrrd`` file (see :func:`voxel_cloud`).
+
+    Args:
+        path: The file.
+        spacing: Voxel edge(s), mm: required for ``.npy``; for ``.nrrd`` taken from its header
+            (``space directions`` or ``spacings``) when it has them, and then, if given too,
+            checked against it.
+        origin: Corner of voxel ``[0, 0, 0]`` (3,), mm: default 0, or for ``.nrrd`` with a
+            ``space origin`` (the centre of that voxel) that centre minus half a voxel; if
+            given too, checked against it.
+        name: Label; default the file name.
 
     Raises:
-        FileFormatError: The file is missing or not a NumPy array file.
-        SceneError: See :func:`voxel_cloud`.
+        FileFormatError: The file is missing, not a NumPy array or NRRD file, over
+            :data:`~contiplan.obstacles.nrrd_grid.MAX_GRID_VOXELS` voxels, or (NRRD) of an
+            unsupported kind (see :func:`contiplan.obstacles.nrrd_grid.read_nrrd`).
+        SceneError: See :func:`voxel_cloud`; no spacing; a spacing or origin that differs
+            from the file's.
     """
     path = Path(path)
+    label = name or path.name
     content = read_input_bytes(path, "mesh file")  # a regular file under the cap, or refused
+    centres, radius, steps, corner = parse_voxels(content, path, spacing, origin, label)
+    source = CloudSource(str(path.resolve()), hashlib.sha256(content).hexdigest(), "voxels",
+                         {"spacing": steps.tolist(), "origin": corner.tolist()})  # fmt: skip
+    return PointCloud(centres, radius, label, source)
+
+
+def parse_voxels(
+    content: bytes, path: Path, spacing: object, origin: object, label: str
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """The occupied voxels of the occupancy file ``path`` whose bytes are ``content``: their
+    centres (p, 3) and balls' radius (:func:`voxel_balls`), and the spacing (3,) and origin
+    (3,) used (mm); ``spacing`` and ``origin`` as :func:`load_voxels` takes them."""
+    if path.suffix.lower() == ".nrrd":
+        grid, file_spacing, centre = read_nrrd(content, path)
+    else:
+        grid, file_spacing, centre = _read_npy(content, path), None, None
+    if file_spacing is not None:
+        if spacing is not None and not np.allclose(
+            _voxel_spacing(spacing, label), file_spacing, rtol=1e-9, atol=0.0
+        ):
+            raise SceneError(
+                f"{label}: spacing {spacing!r} differs from the file's {file_spacing.tolist()}"
+            )
+        spacing = file_spacing
+    if spacing is None:
+        raise SceneError(f"{label}: the file gives no spacing: set spacing (mm)")
+    steps = _voxel_spacing(spacing, label)
+    corner = check_point((0.0, 0.0, 0.0) if origin is None else origin, f"{label}: origin")
+    if centre is not None:
+        if origin is not None and not np.allclose(corner, centre - steps / 2.0, atol=1e-9):
+            raise SceneError(
+                f"{label}: origin {origin!r} differs from the file's voxel corner "
+                f"{(centre - steps / 2.0).tolist()} (its space origin minus half a voxel)"
+            )
+        corner = centre - steps / 2.0
+    return (*voxel_balls(grid, steps, corner, label), steps, corner)
+
+
+def _read_npy(content: bytes, path: Path) -> np.ndarray:
     stream = io.BytesIO(content)
     try:
         # the header's shape must fit the bytes that follow it before numpy allocates the array
@@ -301,14 +416,14 @@ def load_voxels(
         declared = math.prod(shape) * dtype.itemsize
         if dtype.hasobject or declared != len(content) - stream.tell():
             raise ValueError(f"its header declares {shape} {dtype}, not what the file holds")
+        check_voxel_count(shape, f"occupancy file {path}")
         stream.seek(0)
-        grid = np.load(stream, allow_pickle=False)
+        return np.load(stream, allow_pickle=False)
     except (OSError, ValueError, EOFError, TypeError) as exc:
         raise FileFormatError(f"cannot read occupancy file {path}: {exc}") from None
-    return voxel_cloud(grid, spacing, origin, name or path.name)
 
 
-def _transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
+def check_transform(label: str, scale: object, translate: object) -> tuple[float, np.ndarray]:
     """Validated ``scale`` (> 0) and ``translate`` (3,) of a file's points."""
     try:
         scale_value = float(scale)  # type: ignore[arg-type]
@@ -317,6 +432,18 @@ def _transform(label: str, scale: object, translate: object) -> tuple[float, np.
     if not math.isfinite(scale_value) or scale_value <= 0:
         raise SceneError(f"{label}: scale must be a positive finite number, got {scale!r}")
     return scale_value, check_point(translate, f"{label}: translate")
+
+
+def _sdf_options(table: object) -> tuple[object, object]:
+    """``(spacing, band)`` of a mesh's ``sdf = {spacing = .., band = ..}`` (``(None, ..)``
+    without one); the values are checked when the grid is laid out."""
+    if table is None:
+        return None, None
+    if not isinstance(table, dict) or "spacing" not in table or set(table) - {"spacing", "band"}:
+        raise SceneError(
+            f"sdf must be a table {{spacing = .., band = ..}} (mm; band optional), got {table!r}"
+        )
+    return table["spacing"], table.get("band")
 
 
 def scene_from_dict(
@@ -380,8 +507,8 @@ def scene_from_dict(
                     obstacles.append(
                         load_voxels(
                             Path(base_dir) / str(table["file"]),
-                            table["spacing"],
-                            table.get("origin", (0.0, 0.0, 0.0)),
+                            table.get("spacing"),
+                            table.get("origin"),
                             table.get("name"),
                         )
                     )
@@ -390,6 +517,7 @@ def scene_from_dict(
                     solid = table.get("solid")
                     if solid is not None and not isinstance(solid, bool):
                         raise SceneError(f"solid must be true or false, got {solid!r}")
+                    spacing, band = _sdf_options(table.get("sdf"))
                     obstacles.append(
                         load_mesh(
                             mesh_path,
@@ -397,6 +525,8 @@ def scene_from_dict(
                             table.get("translate", (0.0, 0.0, 0.0)),
                             table.get("name"),
                             solid,
+                            sdf_spacing=spacing,
+                            sdf_band=band,
                         )
                     )
             except SceneError as exc:
