@@ -1,35 +1,46 @@
-"""Round trips of ``contiplan serve`` over loopback (goal: p99 <= 1 ms with pahf-refine at 1 kHz).
+"""Round trips of ``contiplan serve`` over loopback (goals: p99 <= 1 ms with pahf-refine, one
+client at 1 kHz and ten at 100 Hz each).
 
-A ``contiplan serve`` process is started for each planner; a REQ client then sends one ``step``
-every 1/rate s for ``--duration`` s (Path3 of sim3 over and over, a ``reset`` after each pass,
-since no robot follows a path for 60 s; resets are not timed) and times each reply. Every reply
-must arrive (1 s timeout), be ``ok`` and carry its request's id (none lost, none out of
-order). The server's resident size is read from /proc after the first second and at the end.
-Then ten clients (threads, each its own socket) step at 100 Hz each at once. A first row per
-planner times the server's own work for a step request, in this process without a socket
-(at most 10 s of back-to-back requests). Run: ``make bench``
-or ``.venv/bin/python benchmarks/bench_serve.py --duration 60``.
+A ``contiplan serve`` process is started for each planner (and ``--busy-poll-ms`` value). Every
+client is a process of its own (multiprocessing, spawn), so clients share no interpreter lock
+with each other or with the server. A client has a REQ socket; it sends one ``step`` every
+1/rate s for ``--duration`` s (Path3 of sim3 over and over, a ``reset`` after each pass, since
+no robot follows a path for 60 s; resets are not timed) and times each round trip from just
+before the send to just after the reply is read. Every reply must arrive (1 s timeout), be
+``ok`` and carry its request's id and the next step number (none lost, none out of order).
+
+Rows: one client at ``--rate``; then ``--clients`` clients at ``--client-rate`` each, started
+at once and, by default, staggered: client i's ticks are offset by i/(clients * rate) s, so the
+server sees evenly spaced requests, as from controllers running on their own clocks
+(``--phase together`` sends every client's request at the same instant instead: the worst
+case, where a request waits for the others ahead of it). Multi-client rows pool every client's
+round trips; a second table gives each client's own median and p99. The server's resident size
+is read from /proc after the first second and at the end of the single-client run.
+
+A first pair of rows per planner is the server's own work for a step request in this process,
+without a socket, in CPU time (``time.thread_time``, which load on other cores does not
+inflate): the whole request (decode, planner step, tip error, exact deviation, encode), and
+the planner's step alone. The load average (``os.getloadavg``) is printed with every row: on a
+shared machine, figures measured under load are upper bounds.
+
+Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_serve.py --duration 60``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 
-from contiplan.experiments.tables import markdown_table
-from contiplan.kinematics.robot import BUILTIN_ROBOTS
-from contiplan.paths.path import Path
-from contiplan.scenarios import SIM3_PATHS
-
 GOAL_P99_S = 1e-3
 GOAL_RSS_MB = 5.0
+REPLY_TIMEOUT_MS = 1000
 
 
 def _rss_mb(pid: int) -> float:
@@ -40,94 +51,163 @@ def _rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def _drive(zmq, endpoint: str, points: np.ndarray, rate: float, duration: float, out: dict,
-           rss_probe=None) -> None:  # fmt: skip
-    """One client: a step every 1/rate s for duration s; fills ``out``."""
-    socket = zmq.Context.instance().socket(zmq.REQ)
-    socket.setsockopt(zmq.LINGER, 0)
-    socket.connect(endpoint)
-    times, lost, disorder, errors, late = [], 0, 0, 0, 0
-    ident = 0
+def _load() -> str:
+    return "/".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def _client(endpoint: str, points: list, rate: float, duration: float, phase_s: float,
+            ready, start_at, results) -> None:  # fmt: skip
+    """A client process: waits for the common start, then a step every 1/rate s, offset by
+    ``phase_s``; puts its round trips and counts on ``results``."""
+    import zmq
+
+    context = zmq.Context()
+
+    def connect():
+        socket = context.socket(zmq.REQ)
+        socket.setsockopt(zmq.LINGER, 0)
+        socket.connect(endpoint)
+        return socket
+
+    socket = connect()
+    ident, expected_step = 0, 0
+    counts = {"lost": 0, "disorder": 0, "errors": 0, "late": 0}
 
     def ask(request: dict) -> dict | None:
-        nonlocal ident, lost, disorder, errors, socket
+        nonlocal ident, socket
         ident += 1
         socket.send(json.dumps({**request, "id": ident}).encode())
-        if not socket.poll(1000):
-            lost += 1
+        if not socket.poll(REPLY_TIMEOUT_MS):
+            counts["lost"] += 1
             socket.close(linger=0)
-            socket = zmq.Context.instance().socket(zmq.REQ)
-            socket.setsockopt(zmq.LINGER, 0)
-            socket.connect(endpoint)
+            socket = connect()
             return None
         reply = json.loads(socket.recv())
-        disorder += reply.get("id") != ident
-        errors += not reply.get("ok")
+        counts["disorder"] += reply.get("id") != ident
+        counts["errors"] += not reply.get("ok")
         return reply
 
-    ask({"op": "reset"})
+    ask({"op": "reset"})  # makes the session before the clock starts
+    ready.release()
+    while start_at.value == 0.0:
+        time.sleep(0.001)
     period = 1.0 / rate
     clock = time.perf_counter
-    start = clock()
-    deadline, tick, k = start + duration, start, 0
-    probed = rss_probe is None
+    # start_at is wall-clock time (shared by the processes); ticks follow perf_counter.
+    first = clock() + max(0.0, start_at.value - time.time()) + phase_s
+    deadline, tick, k = first + duration, first, 0
+    times = []
     while True:
         now = clock()
-        if now >= deadline:
+        if tick >= deadline:
             break
-        if not probed and now - start > 1.0:
-            out["rss_start_mb"] = rss_probe()
-            probed = True
         if k == len(points):
             ask({"op": "reset"})
-            k = 0
+            k, expected_step = 0, 0
+            now = clock()
         if tick > now:
             time.sleep(tick - now)
         elif now - tick > period:
-            late += 1
+            counts["late"] += 1
         sent = clock()
-        ask({"op": "step", "target": points[k].tolist()})
+        reply = ask({"op": "step", "target": points[k]})
         times.append(clock() - sent)
+        expected_step += 1
+        if reply is not None and reply.get("ok") and reply.get("step") != expected_step:
+            counts["disorder"] += 1
         k += 1
         tick += period
-    if rss_probe is not None:
-        out["rss_end_mb"] = rss_probe()
     socket.close(linger=0)
-    out.update(times=np.array(times), lost=lost, disorder=disorder, errors=errors, late=late)
+    context.term()
+    results.put({"phase_s": phase_s, "times": np.array(times), **counts})
 
 
-def _row(planner: str, mode: str, runs: list[dict], duration: float) -> dict:
-    times = np.concatenate([r["times"] for r in runs])
-    row = {
-        "planner": planner,
-        "clients x rate": mode,
+def _run_clients(
+    endpoint: str, points: np.ndarray, rate: float, duration: float, clients: int,
+    together: bool, server_pid: int | None = None,
+) -> list[dict]:  # fmt: skip
+    """``clients`` client processes at ``rate`` each; their results, and with ``server_pid``
+    the server's resident size after the first second and at the end (in the first result)."""
+    spawn = multiprocessing.get_context("spawn")
+    ready, start_at, results = spawn.Semaphore(0), spawn.Value("d", 0.0), spawn.Queue()
+    targets = points.tolist()
+    offsets = [0.0 if together else i / (clients * rate) for i in range(clients)]
+    shared = (ready, start_at, results)
+    processes = [
+        spawn.Process(target=_client, args=(endpoint, targets, rate, duration, offset, *shared))
+        for offset in offsets
+    ]
+    for process in processes:
+        process.start()
+    for _ in processes:
+        if not ready.acquire(timeout=120):
+            raise RuntimeError("a client process did not start")
+    start_at.value = time.time() + 0.2
+    rss = {}
+    if server_pid is not None:
+        time.sleep(1.2)
+        rss["rss_start_mb"] = _rss_mb(server_pid)
+    runs = [results.get(timeout=duration + 120) for _ in processes]
+    if server_pid is not None:
+        rss["rss_end_mb"] = _rss_mb(server_pid)
+    for process in processes:
+        process.join(30)
+    runs.sort(key=lambda run: run["phase_s"])
+    runs[0].update(rss)
+    return runs
+
+
+def _stats(times: np.ndarray) -> dict:
+    return {
         "steps": times.size,
         "median_us": float(np.median(times) * 1e6),
         "p99_us": float(np.percentile(times, 99) * 1e6),
         "max_us": float(times.max() * 1e6),
-        "lost": sum(r["lost"] for r in runs),
-        "out_of_order": sum(r["disorder"] for r in runs),
-        "errors": sum(r["errors"] for r in runs),
-        "late_ticks": sum(r["late"] for r in runs),
-        "rss_growth_mb": "-",
-        "p99_goal": "met" if np.percentile(times, 99) <= GOAL_P99_S else "missed",
     }
+
+
+def _row(planner: str, mode: str, runs: list[dict], load: str) -> dict:
+    times = np.concatenate([r["times"] for r in runs])
+    row = {"planner": planner, "clients x rate": mode, **_stats(times)}
+    row.update(
+        lost=sum(r["lost"] for r in runs),
+        out_of_order=sum(r["disorder"] for r in runs),
+        errors=sum(r["errors"] for r in runs),
+        late_ticks=sum(r["late"] for r in runs),
+        rss_growth_mb="-",
+        p99_goal="met" if np.percentile(times, 99) <= GOAL_P99_S else "missed",
+        load_1_5_15=load,
+    )
     if "rss_start_mb" in runs[0]:
         row["rss_growth_mb"] = f"{runs[0]['rss_end_mb'] - runs[0]['rss_start_mb']:.2f}"
     return row
 
 
-def _in_process(planner: str, points: np.ndarray, duration: float) -> dict:
-    """The server's own time for a step request (decode, session step, encode), no socket."""
+def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]:
+    """The server's CPU time for a step request (decode, session step, encode), no socket, and
+    the planner's step alone."""
     from contiplan.serving.protocol import encode_reply
     from contiplan.serving.server import Server
 
     server = Server("sim3", planner, bind="tcp://127.0.0.1:*")
-    requests = [json.dumps({"op": "step", "target": p.tolist()}).encode() for p in points]
+    server.handle(b"bench", b'{"op": "reset"}')
+    planner_step = server.clients[b"bench"].session.planner.step
+    clock = time.thread_time
+    planner_times = []
+
+    def timed_step(target):
+        start = clock()
+        result = planner_step(target)
+        planner_times.append(clock() - start)
+        return result
+
+    server.clients[b"bench"].session.planner.step = timed_step
+    requests = [json.dumps({"op": "step", "target": p.tolist(), "id": k}).encode()
+                for k, p in enumerate(points)]  # fmt: skip
     times, errors = [], 0
-    clock = time.perf_counter
-    deadline = clock() + duration
-    while clock() < deadline:
+    load = _load()
+    deadline = time.perf_counter() + duration
+    while time.perf_counter() < deadline:
         server.handle(b"bench", b'{"op": "reset"}')
         for request in requests:
             start = clock()
@@ -135,11 +215,19 @@ def _in_process(planner: str, points: np.ndarray, duration: float) -> dict:
             encode_reply(reply)
             times.append(clock() - start)
             errors += not reply["ok"]
-    return {"times": np.array(times), "lost": 0, "disorder": 0, "errors": errors, "late": 0}
+    load = f"{load} .. {_load()}"
+    counts = {"lost": 0, "disorder": 0, "late": 0}
+    whole = {**counts, "errors": errors, "times": np.array(times)}
+    alone = {**counts, "errors": 0, "times": np.array(planner_times)}
+    return [
+        _row(planner, "in process, CPU time: whole request", [whole], load),
+        _row(planner, "in process, CPU time: planner step", [alone], load),
+    ]
 
 
-def _served_rows(zmq: object, planner: str, busy_ms: str, points: np.ndarray, args) -> list:
-    """One client at ``args.rate``, then ``args.clients`` at once, against a served process."""
+def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[list, list]:
+    """One client at ``args.rate``, then ``args.clients`` at once, against a served process;
+    the rows, and the multi-client run's per-client rows."""
     process = subprocess.Popen(
         [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
          planner, "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", busy_ms],
@@ -148,24 +236,21 @@ def _served_rows(zmq: object, planner: str, busy_ms: str, points: np.ndarray, ar
     label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
     try:
         endpoint = process.stdout.readline().split()[3]
-        single: dict = {}
-        _drive(zmq, endpoint, points, args.rate, args.duration, single,
-               rss_probe=lambda pid=process.pid: _rss_mb(pid))  # fmt: skip
-        rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", [single], args.duration)]
-        runs = [{} for _ in range(args.clients)]
-        threads = [
-            threading.Thread(
-                target=_drive, args=(zmq, endpoint, points, args.client_rate, args.duration, run)
-            )
-            for run in runs
-        ]
-        for thread in threads:
-            thread.start()
-        for thread in threads:
-            thread.join()
-        mode = f"{args.clients} x {args.client_rate:g} Hz{label}"
-        rows.append(_row(planner, mode, runs, args.duration))
-        return rows
+        load = _load()
+        single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid)
+        rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", single, f"{load} .. {_load()}")]
+        load = _load()
+        runs = _run_clients(endpoint, points, args.client_rate, args.duration, args.clients,
+                            args.phase == "together")  # fmt: skip
+        mode = f"{args.clients} x {args.client_rate:g} Hz, {args.phase}{label}"
+        rows.append(_row(planner, mode, runs, f"{load} .. {_load()}"))
+        per_client = [
+            {"planner": planner, "run": mode, "client": i, "phase_us": run["phase_s"] * 1e6,
+             **_stats(run["times"]), "lost": run["lost"], "out_of_order": run["disorder"],
+             "errors": run["errors"]}
+            for i, run in enumerate(runs)
+        ]  # fmt: skip
+        return rows, per_client
     finally:
         process.terminate()
         process.wait(30)
@@ -177,27 +262,38 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=1000.0, help="single client, Hz (1000)")
     parser.add_argument("--clients", type=int, default=10, help="clients at once (10)")
     parser.add_argument("--client-rate", type=float, default=100.0, help="each, Hz (100)")
+    parser.add_argument(
+        "--phase", choices=("staggered", "together"), default="staggered",
+        help="clients' ticks evenly offset (default), or all at the same instant",
+    )  # fmt: skip
     parser.add_argument("--planners", default="pahf,pahf-refine", help="comma-separated")
     parser.add_argument(
         "--busy-poll-ms", default="0", help="server --busy-poll-ms values, comma-separated (0)"
     )
     args = parser.parse_args(argv)
-    import zmq
 
-    robot = BUILTIN_ROBOTS["sim3"]
-    points = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0).points
-    rows = []
+    from contiplan.experiments.tables import markdown_table
+    from contiplan.kinematics.robot import BUILTIN_ROBOTS
+    from contiplan.paths.path import Path
+    from contiplan.scenarios import SIM3_PATHS
+
+    points = Path.from_pcc(BUILTIN_ROBOTS["sim3"], SIM3_PATHS["Path3"], 2.0).points
+    load_before = _load()
+    rows, per_client = [], []
     for planner in args.planners.split(","):
-        rows.append(_row(planner, "in process, no socket",
-                         [_in_process(planner, points, min(args.duration, 10.0))],
-                         args.duration))  # fmt: skip
+        rows += _in_process(planner, points, min(args.duration, 10.0))
         for busy_ms in args.busy_poll_ms.split(","):
-            rows += _served_rows(zmq, planner, busy_ms, points, args)
+            served, clients = _served_rows(planner, busy_ms, points, args)
+            rows += served
+            per_client += clients
     print(
         f"contiplan serve on loopback, sim3 Path3 repeated, {args.duration:g} s a run, "
-        f"{os.cpu_count()} CPUs (client and server on one machine)\n"
+        f"{os.cpu_count()} CPUs (clients and server on one machine, each client a process); "
+        f"load average (1/5/15 min) {load_before} before, {_load()} after\n"
     )
     print(markdown_table(rows, digits=1))
+    print("Each client of the multi-client runs:\n")
+    print(markdown_table(per_client, digits=1))
     return 0
 
 

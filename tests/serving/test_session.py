@@ -96,9 +96,10 @@ def test_a_limit_is_reported_and_the_session_goes_on(sim3, tmp_path):
     )
 
 
-def test_obstacles_block_a_target_and_report_clearance(sim3):
+def test_obstacles_block_a_target_and_report_clearance(sim3, tmp_path):
     """A target inside a sphere is BLOCKED and not taken; other steps report the body's
-    clearance as body_clearance computes it; the recording holds the scene and clearances."""
+    clearance as body_clearance computes it; the recording holds the scene and clearances, and
+    keeps the refused target (where, how deep, after which step) without a configuration."""
     scene = scene_from_dict(
         {"safe_distance": 2.0, "sphere": [{"center": [0.0, 0.0, 200.0], "radius": 10.0}]}
     )
@@ -110,9 +111,25 @@ def test_obstacles_block_a_target_and_report_clearance(sim3):
     blocked = session.step([0.0, 0.0, 195.0])
     assert blocked.outcome == Outcome.BLOCKED
     assert blocked.step == 1 and np.array_equal(blocked.config, step.config)
+    after = session.step(top + 4.0 * UP)
+    assert after.step == 2 and after.outcome == Outcome.OK
     result = session.result()
-    assert len(result.configs) == 2
-    assert result.extra["clearance_mm"] == pytest.approx([step.clearance_mm])
+    assert len(result.configs) == 3 and len(result.path_points) == 2
+    assert result.extra["clearance_mm"] == pytest.approx([step.clearance_mm, after.clearance_mm])
+    # 5 mm inside the sphere's surface, less the tip's radius
+    (refused,) = result.extra["refused_targets"]
+    assert refused["after_step"] == 1 and refused["target"] == [0.0, 0.0, 195.0]
+    assert refused["reason"] == "blocked"
+    assert refused["clearance_mm"] == pytest.approx(-5.0 - sim3.radius[-1])
+    assert result.stop.step == 2 and result.stop.reason == Outcome.BLOCKED
+    assert "1 target(s) refused as blocked" in result.status
+    data = read_result(session.record(tmp_path / "blocked.json"))
+    assert data["refused_targets"] == [refused] and data["stop"]["reason"] == "blocked"
+    assert len(data["configs"]) == 3
+    session.reset()
+    assert "refused_targets" in session.result().extra
+    assert session.result().extra["refused_targets"] == []
+    assert session.result().status == "ok"
 
 
 def test_bad_targets_and_options_are_refused(sim3):
@@ -141,6 +158,21 @@ def test_max_steps_bounds_a_session(sim3):
         session.step(top + 4.0 * UP)
     session.reset()
     assert session.step(top + 1.0 * UP).step == 1
+
+
+def test_refused_targets_count_toward_max_steps(sim3):
+    """Blocked targets are kept too, so they are bounded like steps."""
+    scene = scene_from_dict(
+        {"safe_distance": 2.0, "sphere": [{"center": [0.0, 0.0, 200.0], "radius": 10.0}]}
+    )
+    session = Session(sim3, "pahf", scene=scene, max_steps=3)
+    top = session.last_point
+    session.step(top + 1.0 * UP)
+    assert session.step([0.0, 0.0, 195.0]).outcome == Outcome.BLOCKED
+    assert session.step([0.0, 0.0, 196.0]).outcome == Outcome.BLOCKED
+    with pytest.raises(InvalidInputError, match="reset"):
+        session.step([0.0, 0.0, 197.0])
+    assert len(session.result().extra["refused_targets"]) == 2
 
 
 def test_recording_is_a_result_file_the_viewer_reads(sim3, tmp_path):
@@ -205,6 +237,28 @@ def test_the_recording_stop_is_the_first_miss(sim3):
     assert stop.step == first.step and stop.reason == Outcome.LIMIT
     assert stop.limits == first.limits
     assert session.result().to_dict()["stop"]["step"] == first.step
+
+
+def test_the_recording_stop_is_a_refused_target_when_it_came_first(sim3):
+    """A blocked target before the first missed step is the stop (the step it would have
+    been); after it, the missed step stays the stop and the status names both."""
+    scene = scene_from_dict(
+        {"safe_distance": 2.0, "sphere": [{"center": [40.0, 0.0, 170.0], "radius": 5.0}]}
+    )
+    session = Session(sim3, "pahf", scene=scene)
+    top = session.last_point
+    session.step(top + 2.0 * UP)
+    assert session.step([40.0, 0.0, 170.0]).outcome == Outcome.BLOCKED
+    steps = session.step_many([top + 2.0 * k * UP for k in range(2, 101)])
+    assert any(s.outcome == Outcome.LIMIT for s in steps)
+    result = session.result()
+    assert result.stop == (2, Outcome.BLOCKED, ())
+    assert "missed their point" in result.status and "refused as blocked" in result.status
+    session.reset()
+    steps = session.step_many([top + 2.0 * k * UP for k in range(1, 101)])
+    first = next(s for s in steps if s.outcome != Outcome.OK)
+    assert session.step([40.0, 0.0, 170.0]).outcome == Outcome.BLOCKED
+    assert session.result().stop.step == first.step
 
 
 TENDONS = os.path.join(os.path.dirname(__file__), "../../examples/robots/sim3_tendons.toml")

@@ -55,7 +55,8 @@ class SessionStep(NamedTuple):
         deviation_mm: ``d_k``: the body's largest distance from the track laid so far, mm.
         clearance_mm: Smallest body clearance to the scene, mm (None without a scene).
         outcome: OK, LIMIT, NOT_CONVERGED, or BLOCKED (the point lies in an obstacle: the step
-            was not taken, ``step`` did not advance and the configuration is unchanged).
+            was not taken, ``step`` did not advance and the configuration is unchanged; the
+            recording keeps the refused target, see :meth:`Session.result`).
         limits: The limits that kept the tip off the point, ``(segment, limit)`` with a 1-based
             segment and ``length_min``, ``length_max`` or ``theta_max``; empty unless LIMIT.
         outside_limits: Names of the actuators ``actuators`` puts beyond their position limits
@@ -122,7 +123,8 @@ class Session:
         params: Planner options when ``planner`` is a name (as ``--param``).
         step_mm: Arc-length step (mm) at which :meth:`follow` resamples a stream and
             :meth:`toward` advances; default 2.
-        max_steps: Most steps kept between resets (bounds memory); default 200,000.
+        max_steps: Most steps and refused targets kept between resets (bounds memory);
+            default 200,000.
         cycle_s: Controller cycle of the online set-points, s (robots whose actuators all have
             velocity and acceleration limits); default 0.001.
         target_period_s: Time between steps for the set-points (their target velocity is the
@@ -214,6 +216,7 @@ class Session:
         self._deviations: list[float] = []
         self._times: list[float] = []
         self._outcomes: list[tuple[Outcome, tuple[SegmentLimit, ...]]] = []
+        self._refused: list[dict[str, Any]] = []
 
     @property
     def steps(self) -> int:
@@ -256,15 +259,19 @@ class Session:
 
         Raises:
             ConfigurationError: ``target`` is not three finite numbers.
-            InvalidInputError: ``max_steps`` steps were taken since the reset.
+            InvalidInputError: ``max_steps`` steps were taken (or targets refused) since the
+                reset.
         """
         point = _check_point(target)
-        if self.scene is not None and self._blocked(point):
-            return self._step_record(point, None, Outcome.BLOCKED, ())
-        if len(self._points) >= self.max_steps:
+        if len(self._points) + len(self._refused) >= self.max_steps:
             raise InvalidInputError(
                 f"the session holds its most steps ({self.max_steps}); reset to go on"
             )
+        if self.scene is not None:
+            refused = self._blockage(point)
+            if refused is not None:
+                self._refused.append(refused)
+                return self._step_record(point, None, Outcome.BLOCKED, ())
         clock = time.perf_counter
         began = clock()
         result = self.planner.step(point)
@@ -317,12 +324,19 @@ class Session:
             clearance_mm=clearance, outcome=outcome, limits=limits, outside_limits=outside,
         )  # fmt: skip
 
-    def _blocked(self, point: np.ndarray) -> bool:
-        """Whether the tip's body at ``point`` would touch an obstacle (as ``track`` checks)."""
+    def _blockage(self, point: np.ndarray) -> dict[str, Any] | None:
+        """The record of ``point`` refused, if the tip's body there would touch an obstacle (as
+        ``track`` checks: its clearance less the tip radius is negative); else None."""
         from contiplan.obstacles.clearance import point_distances
 
-        distance = point_distances(self.scene, point.reshape(1, 3))[0][0]
-        return bool(distance - self.robot.radius[-1] < 0)
+        distance, _, index = point_distances(self.scene, point.reshape(1, 3))
+        clearance = float(distance[0]) - float(self.robot.radius[-1])
+        if clearance >= 0:
+            return None
+        return {
+            "after_step": len(self._points), "target": point.tolist(), "reason": "blocked",
+            "clearance_mm": clearance, "obstacle": self.scene.describe(int(index[0])),
+        }  # fmt: skip
 
     def step_many(self, targets: object) -> list[SessionStep]:
         """Take each of ``targets`` (m, 3), mm, as the next path point, in order.
@@ -374,26 +388,45 @@ class Session:
     # -- results ----------------------------------------------------------------------------
 
     def result(self) -> TrackResult:
-        """The steps since the reset as a run (as ``track`` returns it)."""
+        """The steps since the reset as a run (as ``track`` returns it).
+
+        A session goes on after a miss, so ``status`` counts the steps that missed their point
+        and the targets refused as blocked, and ``stop`` names the first of them (for a refused
+        target, the step it would have been). The refused targets, which have no configuration,
+        are kept in the result's ``refused_targets``: ``{"after_step", "target", "reason",
+        "clearance_mm", "obstacle"}`` each (``after_step`` the steps taken before it, mm and
+        the obstacle as ``Scene.describe`` names it).
+        """
         configs = np.array(self._configs)
         points = self.path_points
-        status, stop = "ok", None
         missed = [(k, o) for k, o in enumerate(self._outcomes, start=1) if o[0] != Outcome.OK]
+        notes, stop = [], None
         if missed:
             k, (outcome, limits) = missed[0]
             reason = ", ".join(
                 f"segment {i} at {name}" for i, name in limits
             ) or outcome.name.lower().replace("_", " ")
-            status = (
+            notes.append(
                 f"{len(missed)} of {len(points)} steps missed their point; the first, step {k}: "
                 f"tip {self._tip_errors[k - 1]:.3g} mm from the path point ({reason})"
             )
             stop = Stop(k, outcome, limits)
+        if self._refused:
+            first = self._refused[0]
+            where = ", ".join(f"{v:.1f}" for v in first["target"])
+            notes.append(
+                f"{len(self._refused)} target(s) refused as blocked; the first, after step "
+                f"{first['after_step']}: ({where}) mm is {-first['clearance_mm']:.3g} mm inside "
+                f"{first['obstacle']} (tip radius {self.robot.radius[-1]:g} mm included)"
+            )
+            if stop is None or first["after_step"] < stop.step:
+                stop = Stop(first["after_step"] + 1, Outcome.BLOCKED)
         extra: dict[str, Any] = {}
         if self.scene is not None:
             from contiplan.obstacles.report import clearance_report
 
             extra = clearance_report(self.scene, self.planner, configs)
+            extra["refused_targets"] = [dict(entry) for entry in self._refused]
         return TrackResult(
             robot=self.robot,
             planner=self.planner.name,
@@ -404,7 +437,7 @@ class Session:
             tip_error_mm=np.array(self._tip_errors),
             deviation_mm=np.array(self._deviations),
             step_time_s=np.array(self._times),
-            status=status,
+            status="; ".join(notes) or "ok",
             stop=stop,
             extra=extra,
         )
