@@ -357,6 +357,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
         allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
         target_period_s=args.target_period, busy_poll_s=args.busy_poll_ms / 1000.0,
+        record_dir=args.record_dir,
     )  # fmt: skip
 
     def announce(endpoint: str) -> None:
@@ -537,6 +538,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     serve.add_argument("--curve-secret", help="the server's .key_secret file (zmq.auth)")
     serve.add_argument("--curve-clients", help="folder of allowed clients' .key files")
+    serve.add_argument(
+        "--record-dir",
+        help="record writes only here, by names relative to it (needed for record with "
+        "--allow-remote)",
+    )
     serve.add_argument("--cycle", type=float, default=0.001, help="set-point cycle in s (0.001)")
     serve.add_argument("--target-period", type=float, help="s between a client's steps")
     serve.add_argument(

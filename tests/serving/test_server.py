@@ -198,6 +198,67 @@ def test_record_refuses_special_files(server, tmp_path):
     assert fifo.exists() and not (tmp_path / "no").exists()
 
 
+def test_record_dir_keeps_recordings_inside_it(tmp_path):
+    """With a record folder, ``out`` is a name under it: absolute names, '..' and a link to a
+    folder outside are refused and nothing is written outside; the reply names the file as
+    the client gave it."""
+    inside, outside = tmp_path / "records", tmp_path / "elsewhere"
+    (inside / "day1").mkdir(parents=True)
+    outside.mkdir()
+    os.symlink(outside, inside / "escape")
+    server = Server("sim3", "pahf", bind=LOCAL, record_dir=inside)
+    for out in ("run.json", "day1/run.json", "./day1/again.json"):
+        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        assert reply == {"ok": True, "out": out, "steps": 0}
+        assert read_result(inside / out)["format"] == "contiplan.track/1"
+    for out, message in (
+        (str(outside / "x.json"), "relative"), ("../elsewhere/x.json", "no '..'"),
+        ("day1/../../elsewhere/x.json", "no '..'"), ("escape/x.json", "leads out"),
+        ("", "file name"), ("a\0b.json", "relative"), ("no/such.json", "does not exist"),
+        ("day1", "RECORD_DIR/day1: it is a directory"),
+    ):  # fmt: skip
+        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        assert not reply["ok"] and message in reply["error"], (out, reply)
+        assert str(inside) not in reply["error"]
+    assert list(outside.iterdir()) == []
+    assert sorted(p.name for p in (inside / "day1").iterdir()) == ["again.json", "run.json"]
+    with pytest.raises(InvalidInputError, match="does not exist"):
+        Server("sim3", "pahf", bind=LOCAL, record_dir=tmp_path / "none")
+
+
+def _curve_keys(tmp_path):
+    """Server keys and an allowed client; ``(CurveKeys, client secret, server public)``."""
+    import zmq.auth
+
+    if not zmq.has("curve"):
+        pytest.skip("libzmq without CURVE")
+    keys, allowed = tmp_path / "keys", tmp_path / "allowed"
+    keys.mkdir()
+    allowed.mkdir()
+    zmq.auth.create_certificates(keys, "server")
+    client_public, client_secret = zmq.auth.create_certificates(keys, "client")
+    os.replace(client_public, allowed / "client.key")
+    return CurveKeys(keys / "server.key_secret", allowed), client_secret, keys / "server.key"
+
+
+def test_a_remote_server_records_only_under_its_record_dir(tmp_path):
+    """Allowing remote clients without a record folder refuses every record (saying which
+    option is missing); with one, recordings go under it only."""
+    curve, _, _ = _curve_keys(tmp_path)
+    remote = {"bind": "tcp://0.0.0.0:*", "allow_remote": True, "curve": curve}
+    server = Server("sim3", "pahf", **remote)
+    for out in (str(tmp_path / "r.json"), "r.json"):
+        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        assert not reply["ok"] and "--record-dir" in reply["error"]
+    assert not (tmp_path / "r.json").exists()
+    (tmp_path / "records").mkdir()
+    server = Server("sim3", "pahf", **remote, record_dir=tmp_path / "records")
+    reply = server.handle(b"a", b'{"op": "record", "out": "r.json"}')
+    assert reply["ok"] and (tmp_path / "records" / "r.json").is_file()
+    reply = server.handle(b"a", json.dumps({"op": "record", "out": str(tmp_path / "x")}).encode())
+    assert not reply["ok"] and not (tmp_path / "x").exists()
+
+
 def test_too_many_clients_are_refused():
     server, thread = _start(max_clients=2)
     try:
@@ -265,17 +326,8 @@ def test_curve_lets_in_only_known_clients(tmp_path):
     allowed key is answered, one with an unknown key or none is not."""
     import zmq.auth
 
-    if not zmq.has("curve"):
-        pytest.skip("libzmq without CURVE")
-    keys, allowed = tmp_path / "keys", tmp_path / "allowed"
-    keys.mkdir()
-    allowed.mkdir()
-    zmq.auth.create_certificates(keys, "server")
-    client_public, client_secret = zmq.auth.create_certificates(keys, "client")
-    _, stranger_secret = zmq.auth.create_certificates(keys, "stranger")
-    os.replace(client_public, allowed / "client.key")
-    server_public = keys / "server.key"
-    curve = CurveKeys(tmp_path / "keys" / "server.key_secret", allowed)
+    curve, client_secret, server_public = _curve_keys(tmp_path)
+    _, stranger_secret = zmq.auth.create_certificates(tmp_path / "keys", "stranger")
     server, thread = _start(bind="tcp://0.0.0.0:*", allow_remote=True, curve=curve)
     try:
         endpoint = "tcp://127.0.0.1:" + server.endpoint.rsplit(":", 1)[1]
@@ -333,6 +385,8 @@ def test_setpoints_over_the_socket():
          "busy poll"),
         (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", "5e3"],
          "busy poll"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--record-dir", "/no/such"],
+         "record folder /no/such does not exist"),
         (["view", "--live"], "needs --robot"),
         (["view"], "needs result file"),
         (["view", "--live", "--robot", "sim3", "r.json"], "no result files"),

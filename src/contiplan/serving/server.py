@@ -8,22 +8,30 @@ the idle timeout, or the server stopping (SIGTERM, SIGINT).
 
 The socket binds to the loopback interface only, unless ``allow_remote`` is given together with
 CURVE keys: ZeroMQ then encrypts every connection and accepts only clients whose public key is
-in the given folder.
+in the given folder. A server that allows remote clients writes recordings only under its
+``record_dir``, by names relative to it (none at all without one).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ipaddress
+import os
 import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path as FilePath
+from pathlib import PurePosixPath
 from typing import Any
 
-from contiplan.errors import ContiplanError, InvalidInputError, MissingDependencyError
+from contiplan.errors import (
+    ContiplanError,
+    FileFormatError,
+    InvalidInputError,
+    MissingDependencyError,
+)
 from contiplan.paths.path import DEFAULT_STEP_MM
 from contiplan.serving.protocol import (
     MAX_MESSAGE_BYTES,
@@ -116,6 +124,37 @@ def check_bind(endpoint: str, allow_remote: bool, curve: CurveKeys | None) -> st
     return endpoint
 
 
+def check_record_dir(record_dir: object) -> FilePath:
+    """``record_dir`` as an absolute, resolved folder; InvalidInputError unless it is one."""
+    if not isinstance(record_dir, str | os.PathLike):
+        raise InvalidInputError(f"the record folder is a path, got {record_dir!r:.40}")
+    folder = FilePath(record_dir).resolve()
+    if not folder.is_dir():
+        raise InvalidInputError(f"record folder {record_dir} does not exist")
+    return folder
+
+
+def record_path_in(record_dir: FilePath, out: object) -> FilePath:
+    """The file ``out`` names under ``record_dir`` (a resolved folder): a relative name, without
+    ``..``, whose folder is inside ``record_dir`` also when links are followed; then the
+    session's rule (:func:`~contiplan.serving.session.check_record_path`).
+
+    Raises:
+        FileFormatError: With one line saying why.
+    """
+    if not isinstance(out, str) or not out:
+        raise FileFormatError("out must be a file name")
+    name = PurePosixPath(out)
+    if name.is_absolute() or ".." in name.parts or "\\" in out or "\0" in out:
+        raise FileFormatError(
+            f"out is a name under the server's record folder (relative, no '..'), got {out!r:.80}"
+        )
+    path = record_dir.joinpath(*name.parts)
+    if not path.parent.resolve().is_relative_to(record_dir):
+        raise FileFormatError(f"{out!r:.80} leads out of the server's record folder")
+    return check_record_path(path)
+
+
 class _Client:
     """A client's session and when it was last heard from."""
 
@@ -163,6 +202,9 @@ class Server:
             taken at once instead of after the kernel wakes the server, which cuts the round
             trip of a fast controller loop at the cost of one core kept busy while it lasts
             (docs/serving.md#latency).
+        record_dir: A folder: ``record`` then takes names relative to it and writes nowhere
+            else. Without it a loopback server writes where ``out`` says, and one that allows
+            remote clients refuses ``record``.
 
     Attributes:
         endpoint: The bound endpoint, once serving.
@@ -184,8 +226,11 @@ class Server:
         cycle_s: float = 0.001,
         target_period_s: float | None = None,
         busy_poll_s: float = 0.0,
+        record_dir: str | os.PathLike | None = None,
     ) -> None:
         self.bind = check_bind(bind, allow_remote, curve)
+        self.allow_remote = allow_remote
+        self.record_dir = None if record_dir is None else check_record_dir(record_dir)
         if not (isinstance(busy_poll_s, int | float) and 0 <= busy_poll_s <= MAX_BUSY_POLL_S):
             raise InvalidInputError(
                 f"busy poll must be 0 to {MAX_BUSY_POLL_S:g} s, got {busy_poll_s!r}"
@@ -244,10 +289,7 @@ class Server:
                 client = self._client(identity)
                 client.last_seen = time.monotonic()
                 if op == "record":
-                    path = check_record_path(request.get("out"))
-                    client.session.record(path)
-                    client.record_path = path
-                    reply = {"out": str(path), "steps": client.session.steps}
+                    reply = self._record(client, request.get("out"))
                 else:
                     reply = apply(client.session, request)
         except ContiplanError as exc:
@@ -259,6 +301,27 @@ class Server:
         if ident is not None:
             reply["id"] = ident
         return reply
+
+    def _record(self, client: _Client, out: object) -> dict[str, Any]:
+        """Write ``client``'s recording to ``out`` now and again when its session ends."""
+        if self.record_dir is None:
+            if self.allow_remote:
+                raise InvalidInputError(
+                    "record is off: a server that allows remote clients writes recordings only "
+                    "under its --record-dir"
+                )
+            path = check_record_path(out)
+            client.session.record(path)
+            client.record_path = path
+            return {"out": str(path), "steps": client.session.steps}
+        # A client names files under the folder and is not told where the folder is.
+        try:
+            path = record_path_in(self.record_dir, out)
+            client.session.record(path)
+        except ContiplanError as exc:
+            raise type(exc)(str(exc).replace(str(self.record_dir), "RECORD_DIR")) from None
+        client.record_path = path
+        return {"out": out, "steps": client.session.steps}
 
     def expire(self, now: float | None = None) -> list[bytes]:
         """Free the sessions of clients silent for ``idle_timeout_s`` (recordings flushed)."""
