@@ -186,11 +186,10 @@ def _row(planner: str, mode: str, runs: list[dict], load: str) -> dict:
 def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]:
     """The server's CPU time for a step request (decode, session step, encode), no socket, and
     the planner's step alone."""
-    from contiplan.serving.protocol import encode_reply
     from contiplan.serving.server import Server
 
     server = Server("sim3", planner, bind="tcp://127.0.0.1:*")
-    server.handle(b"bench", b'{"op": "reset"}')
+    server.respond(b"bench", b'{"op": "reset"}')
     planner_step = server.clients[b"bench"].session.planner.step
     clock = time.thread_time
     planner_times = []
@@ -208,13 +207,12 @@ def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]
     load = _load()
     deadline = time.perf_counter() + duration
     while time.perf_counter() < deadline:
-        server.handle(b"bench", b'{"op": "reset"}')
+        server.respond(b"bench", b'{"op": "reset"}')
         for request in requests:
             start = clock()
-            reply = server.handle(b"bench", request)
-            encode_reply(reply)
+            reply = server.respond(b"bench", request)
             times.append(clock() - start)
-            errors += not reply["ok"]
+            errors += not reply.startswith(b'{"ok": true')
     load = f"{load} .. {_load()}"
     counts = {"lost": 0, "disorder": 0, "late": 0}
     whole = {**counts, "errors": errors, "times": np.array(times)}

@@ -19,7 +19,8 @@ from contiplan.io import read_result  # noqa: E402
 from contiplan.paths.path import Path  # noqa: E402
 from contiplan.planners.registry import make_planner  # noqa: E402
 from contiplan.scenarios import SIM3_PATHS  # noqa: E402
-from contiplan.serving import Client, CurveKeys, Server  # noqa: E402
+from contiplan.serving import Client, CurveKeys, Server, Session  # noqa: E402
+from contiplan.serving.protocol import state_reply  # noqa: E402
 from contiplan.serving.server import check_bind, is_loopback_endpoint, serve_in_thread  # noqa: E402
 
 LOCAL = "tcp://127.0.0.1:*"
@@ -45,6 +46,11 @@ def _req(endpoint: str):
     socket.setsockopt(zmq.LINGER, 0)
     socket.connect(endpoint)
     return socket
+
+
+def _respond(server, payload: bytes) -> dict:
+    """``server``'s reply to one request of client ``a``, without a socket."""
+    return json.loads(server.respond(b"a", payload))
 
 
 def _ask(socket, payload: bytes, timeout_ms: int = 5000) -> dict:
@@ -146,6 +152,48 @@ def test_oversized_messages_are_dropped_and_others_served(server):
     assert _ask(other, b'{"op": "step", "target": [0, 0, 172]}')["step"] == 1
 
 
+def test_a_long_step_many_does_not_hold_other_clients():
+    """While a step_many of 5,000 path points is served (in slices), another client's requests
+    are answered; the long reply then has every step, as a session given the points offline
+    gives them; a request the same (DEALER) client sent meanwhile is answered after it."""
+    server, thread = _start()
+    try:
+        angle = np.linspace(0.0, 600.0 * np.pi, 5000)
+        targets = np.column_stack([5 * np.sin(angle), 5 * np.cos(angle) - 5, 168 + 0 * angle])
+        dealer = zmq.Context.instance().socket(zmq.DEALER)
+        dealer.setsockopt(zmq.LINGER, 0)
+        dealer.setsockopt(zmq.IDENTITY, b"long")
+        dealer.connect(server.endpoint)
+        dealer.send(json.dumps({"op": "step_many", "targets": targets.tolist(), "id": 1}).encode())
+        dealer.send(b'{"op": "state", "id": 2}')
+        deadline = time.monotonic() + 60
+        while b"long" not in server.clients or server.clients[b"long"].session.steps == 0:
+            assert time.monotonic() < deadline, "the step_many did not start"
+            time.sleep(0.001)
+        other = _req(server.endpoint)
+        for k in range(1, 6):
+            assert (
+                _ask(other, json.dumps({"op": "step", "target": [0, 0, 170 + k]}).encode())["step"]
+                == k
+            )
+        assert server.clients[b"long"].session.steps < len(targets)  # answered meanwhile
+        assert dealer.poll(60_000)
+        reply = json.loads(dealer.recv())
+        assert reply["ok"] and reply["id"] == 1 and len(reply["steps"]) == len(targets)
+        offline = Session(server._session_options["robot"], "pahf").step_many(targets)
+        assert np.array_equal([s["config"] for s in reply["steps"]], [s.config for s in offline])
+        assert [s["step"] for s in reply["steps"]] == list(range(1, len(targets) + 1))
+        assert dealer.poll(10_000)
+        assert json.loads(dealer.recv()) == {**_respond_state(server, b"long"), "id": 2}
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def _respond_state(server, identity: bytes) -> dict:
+    return {"ok": True, **state_reply(server.clients[identity].session)}
+
+
 def test_a_dealer_client_and_multipart_messages():
     """A DEALER client without the REQ delimiter is answered; a two-frame request is an error."""
     server, thread = _start()
@@ -208,7 +256,7 @@ def test_record_dir_keeps_recordings_inside_it(tmp_path):
     os.symlink(outside, inside / "escape")
     server = Server("sim3", "pahf", bind=LOCAL, record_dir=inside)
     for out in ("run.json", "day1/run.json", "./day1/again.json"):
-        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        reply = _respond(server, json.dumps({"op": "record", "out": out}).encode())
         assert reply == {"ok": True, "out": out, "steps": 0}
         assert read_result(inside / out)["format"] == "contiplan.track/1"
     for out, message in (
@@ -217,7 +265,7 @@ def test_record_dir_keeps_recordings_inside_it(tmp_path):
         ("", "file name"), ("a\0b.json", "relative"), ("no/such.json", "does not exist"),
         ("day1", "RECORD_DIR/day1: it is a directory"),
     ):  # fmt: skip
-        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        reply = _respond(server, json.dumps({"op": "record", "out": out}).encode())
         assert not reply["ok"] and message in reply["error"], (out, reply)
         assert str(inside) not in reply["error"]
     assert list(outside.iterdir()) == []
@@ -248,14 +296,14 @@ def test_a_remote_server_records_only_under_its_record_dir(tmp_path):
     remote = {"bind": "tcp://0.0.0.0:*", "allow_remote": True, "curve": curve}
     server = Server("sim3", "pahf", **remote)
     for out in (str(tmp_path / "r.json"), "r.json"):
-        reply = server.handle(b"a", json.dumps({"op": "record", "out": out}).encode())
+        reply = _respond(server, json.dumps({"op": "record", "out": out}).encode())
         assert not reply["ok"] and "--record-dir" in reply["error"]
     assert not (tmp_path / "r.json").exists()
     (tmp_path / "records").mkdir()
     server = Server("sim3", "pahf", **remote, record_dir=tmp_path / "records")
-    reply = server.handle(b"a", b'{"op": "record", "out": "r.json"}')
+    reply = _respond(server, b'{"op": "record", "out": "r.json"}')
     assert reply["ok"] and (tmp_path / "records" / "r.json").is_file()
-    reply = server.handle(b"a", json.dumps({"op": "record", "out": str(tmp_path / "x")}).encode())
+    reply = _respond(server, json.dumps({"op": "record", "out": str(tmp_path / "x")}).encode())
     assert not reply["ok"] and not (tmp_path / "x").exists()
 
 

@@ -40,12 +40,16 @@ class StepResult(NamedTuple):
         limit_flags: Per-segment ``LIMIT_*`` bit masks (n,) int64 of the limits the answer
             sits on (:mod:`contiplan.kinematics.arcfit`); zeros when none (then possibly one
             read-only array shared by several results).
+        deviation_mm: ``d_k`` of the answer, mm, when the planner measured it exactly as
+            :mod:`contiplan.metrics` does (``SAMPLES_PER_SEGMENT`` samples a segment, the track
+            since its reset), so that a caller need not measure it again; NaN when it did not.
     """
 
     config: np.ndarray
     tip_error_mm: float
     outcome: Outcome
     limit_flags: np.ndarray
+    deviation_mm: float = math.nan
 
     @property
     def limit(self) -> str:

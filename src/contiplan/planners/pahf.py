@@ -251,4 +251,4 @@ class PAHF(JointStatePlanner):
         else:
             outcome = Outcome.LIMIT if limited else Outcome.NOT_CONVERGED
         # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
-        return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags))
+        return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags, math.nan))

@@ -268,7 +268,11 @@ class PAHFRefine(PAHF):
         # The tip misses Q_k only where a limit kept PAHF's off it: report PAHF's flags then.
         flags = warm.limit_flags if tip_error > self.tip_tolerance_mm else 0 * warm.limit_flags
         return StepResult(
-            config, tip_error, step_outcome(tip_error, self.tip_tolerance_mm, flags), flags
+            config,
+            tip_error,
+            step_outcome(tip_error, self.tip_tolerance_mm, flags),
+            flags,
+            deviation,
         )
 
     def _keeps_clearance(self, config: np.ndarray, warm_config: np.ndarray) -> bool:

@@ -3,6 +3,12 @@
 Requests are checked strictly (unknown operations and fields, NaN and infinities, booleans
 for numbers, wrong lengths are errors) before anything is done; every answer is a JSON object
 with ``"ok"``, and an error is ``{"ok": false, "error": "one line"}``.
+
+Replies are written as ``json.dumps`` writes them (``", "`` and ``": "`` between items, so a
+client that looks for ``"ok": true`` finds it). A step reply, the one a controller asks for at
+every cycle, is written by :func:`encode_step` from parts: its floats by msgspec when it is
+installed (a shortest round-trip form, several times faster than ``float.__repr__``; the same
+numbers, an exponent spelled ``1e-9`` instead of ``1e-09``), else by ``json.dumps``.
 """
 
 from __future__ import annotations
@@ -11,8 +17,10 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+
 from contiplan.errors import ContiplanError, InvalidInputError
-from contiplan.serving.session import Session, SessionStep
+from contiplan.serving.session import Session, SessionStep, check_targets
 
 # Largest request accepted, bytes; the socket drops a larger one (and disconnects its sender).
 MAX_MESSAGE_BYTES = 1 << 20
@@ -31,12 +39,19 @@ OPERATIONS: dict[str, frozenset[str]] = {
 }
 
 
+_FIELDS = {op: fields | {"op", "id"} for op, fields in OPERATIONS.items()}
+
+
 class ProtocolError(InvalidInputError):
     """A request that is not valid JSON, or not a valid operation."""
 
 
 def _no_constants(name: str) -> float:
     raise ProtocolError(f"{name} is not a number this protocol takes (finite numbers only)")
+
+
+# Made once: json.loads with an option builds a decoder at every call.
+_DECODER = json.JSONDecoder(parse_constant=_no_constants)
 
 
 def decode_request(payload: bytes) -> dict[str, Any]:
@@ -48,7 +63,7 @@ def decode_request(payload: bytes) -> dict[str, Any]:
     if len(payload) > MAX_MESSAGE_BYTES:
         raise ProtocolError(f"a request is at most {MAX_MESSAGE_BYTES} bytes")
     try:
-        request = json.loads(payload.decode("utf-8"), parse_constant=_no_constants)
+        request = _DECODER.decode(payload.decode("utf-8"))
     except UnicodeDecodeError:
         raise ProtocolError("a request is a JSON object in UTF-8") from None
     except json.JSONDecodeError as exc:
@@ -64,8 +79,8 @@ def decode_request(payload: bytes) -> dict[str, Any]:
             if op is not None
             else 'a request needs an "op"'
         )
-    unknown = sorted(set(request) - OPERATIONS[op] - {"op", "id"})
-    if unknown:
+    if not request.keys() <= _FIELDS[op]:
+        unknown = sorted(set(request) - _FIELDS[op])
         raise ProtocolError(f"{op} takes no field {', '.join(repr(u)[:40] for u in unknown)}")
     ident = request.get("id")
     if ident is not None and (
@@ -90,6 +105,31 @@ def step_reply(step: SessionStep, actuator_names: tuple[str, ...]) -> dict[str, 
     }
 
 
+def step_many_targets(session: Session, request: dict[str, Any]) -> np.ndarray:
+    """The path points (m, 3), mm, a ``step_many`` request asks ``session`` to take, each
+    checked (and resampled first with ``"resample": true``).
+
+    Raises:
+        ProtocolError: No targets, more than MAX_TARGETS_PER_REQUEST, a bad ``resample``.
+        ConfigurationError: A target is not three finite numbers.
+    """
+    targets = request.get("targets")
+    resample = request.get("resample", False)
+    if not isinstance(resample, bool):
+        raise ProtocolError("resample is true or false")
+    if not isinstance(targets, list) or not targets:
+        raise ProtocolError('step_many needs "targets": [[x, y, z], ...]')
+    if len(targets) > MAX_TARGETS_PER_REQUEST:
+        raise ProtocolError(f"step_many takes at most {MAX_TARGETS_PER_REQUEST} targets")
+    points = session.resampled(targets) if resample else check_targets(targets)
+    if len(points) > MAX_TARGETS_PER_REQUEST:
+        raise ProtocolError(
+            f"the targets resample to {len(points)} path points; "
+            f"at most {MAX_TARGETS_PER_REQUEST} a request"
+        )
+    return points
+
+
 def state_reply(session: Session) -> dict[str, Any]:
     """The JSON object of a session's state (the ``state`` and ``reset`` answers)."""
     config = session.config
@@ -109,33 +149,13 @@ def state_reply(session: Session) -> dict[str, Any]:
 
 
 def apply(session: Session, request: dict[str, Any]) -> dict[str, Any]:
-    """Carry out a decoded request other than ``record`` and ``close`` on ``session``.
+    """Carry out a decoded ``reset``, ``state`` or ``setpoints`` request on ``session`` (the
+    server answers the others itself).
 
     Raises:
         ContiplanError: The request's values are invalid (nothing was done).
     """
     op = request["op"]
-    if op == "step":
-        if "target" not in request:
-            raise ProtocolError('step needs "target": [x, y, z]')
-        return step_reply(session.step(request["target"]), session.actuator_names)
-    if op == "step_many":
-        targets = request.get("targets")
-        resample = request.get("resample", False)
-        if not isinstance(resample, bool):
-            raise ProtocolError("resample is true or false")
-        if not isinstance(targets, list) or not targets:
-            raise ProtocolError('step_many needs "targets": [[x, y, z], ...]')
-        if len(targets) > MAX_TARGETS_PER_REQUEST:
-            raise ProtocolError(f"step_many takes at most {MAX_TARGETS_PER_REQUEST} targets")
-        points = session.resampled(targets) if resample else targets
-        if len(points) > MAX_TARGETS_PER_REQUEST:
-            raise ProtocolError(
-                f"the targets resample to {len(points)} path points; "
-                f"at most {MAX_TARGETS_PER_REQUEST} a request"
-            )
-        names = session.actuator_names
-        return {"steps": [step_reply(s, names) for s in session.step_many(points)]}
     if op == "reset":
         session.reset(request.get("config"))
         return state_reply(session)
@@ -161,6 +181,75 @@ def encode_reply(reply: dict[str, Any]) -> bytes:
         from contiplan.io import _json_ready
 
         return json.dumps(_json_ready(reply), allow_nan=False).encode("utf-8")
+
+
+def ok_reply(fields: bytes, ident: object = None) -> bytes:
+    """``{"ok": true, FIELDS}`` (and the request's id), as :func:`encode_reply` writes it;
+    ``fields`` are encoded object members (``b'"a": 1, "b": 2'``, or empty)."""
+    tail = b"}" if ident is None else b', "id": ' + json.dumps(ident).encode("utf-8") + b"}"
+    return b'{"ok": true' + (b", " + fields if fields else b"") + tail
+
+
+def _members(reply: dict[str, Any]) -> bytes:
+    """The members of an object as :func:`encode_reply` writes them (without the braces)."""
+    return encode_reply(reply)[1:-1]
+
+
+try:
+    from msgspec.json import encode as _fast_encode
+except ImportError:  # pragma: no cover - msgspec comes with the serve extra
+    _fast_encode = None
+
+
+def _float_list(values: list[float]) -> bytes:
+    # msgspec writes "[1.0,2.0]"; a float list holds no other comma
+    return _fast_encode(values).replace(b",", b", ")
+
+
+class StepEncoder:
+    """Writes step objects for a session's actuator names (their JSON keys made once).
+
+    ``encode(step)`` is ``encode_reply(step_reply(step, names))``, the same members and the
+    same numbers (tested), built from parts.
+    """
+
+    def __init__(self, actuator_names: tuple[str, ...]) -> None:
+        self.names = actuator_names
+        self._keys = [json.dumps(name).encode("utf-8") + b": " for name in actuator_names]
+
+    def members(self, step: SessionStep) -> bytes:
+        """The step object's members, without the braces."""
+        if _fast_encode is None:  # pragma: no cover - see above
+            return _members(step_reply(step, self.names))
+        number = _fast_encode
+        if self._keys:
+            values = _float_list(step.actuators.tolist())[1:-1].split(b", ")
+            pairs = zip(self._keys, values, strict=True)
+            actuators = b"{" + b", ".join(key + value for key, value in pairs) + b"}"
+        else:
+            actuators = b"{}"
+        rare = (
+            b'"limits": [], "outside_limits": []'
+            if not step.limits and not step.outside_limits
+            else _members({
+                "limits": [{"segment": segment, "limit": limit} for segment, limit in step.limits],
+                "outside_limits": list(step.outside_limits),
+            })
+        )  # fmt: skip
+        return b"".join((
+            b'"step": ', b"%d" % step.step,
+            b', "config": ', _float_list(step.config.tolist()),
+            b', "tip_error_mm": ', number(step.tip_error_mm),
+            b', "deviation_mm": ', number(step.deviation_mm),
+            b', "clearance_mm": ', number(step.clearance_mm),
+            b', "actuators": ', actuators,
+            b', "outcome": "', step.outcome.name.lower().encode("ascii"),
+            b'", ', rare,
+        ))  # fmt: skip
+
+    def encode(self, step: SessionStep) -> bytes:
+        """The step object ``{"step": ..., ...}``."""
+        return b"{" + self.members(step) + b"}"
 
 
 def error_reply(error: BaseException | str, ident: object = None) -> dict[str, Any]:

@@ -1,7 +1,9 @@
 """``contiplan serve``: a ZeroMQ ROUTER socket, one steering session a client (docs/serving.md).
 
-One thread serves every client in turn: a request is answered before the next is read, so a
-client's replies come in the order of its requests. A client is known by its ZeroMQ identity;
+One thread serves every client in turn, and a client's replies come in the order of its
+requests. A ``step_many`` is taken in slices of about ``STEP_MANY_SLICE_S`` of planning, with
+the requests of other clients answered between them (a request its own client sends meanwhile
+waits behind it). A client is known by its ZeroMQ identity;
 its session is made on its first request and freed on ``close`` or when it has sent nothing for
 ``idle_timeout_s``. Recordings are written again (flushed) whenever a session ends: ``close``,
 the idle timeout, or the server stopping (SIGTERM, SIGINT).
@@ -16,11 +18,13 @@ from __future__ import annotations
 
 import contextlib
 import ipaddress
+import math
 import os
 import signal
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from pathlib import PurePosixPath
@@ -36,16 +40,25 @@ from contiplan.paths.path import DEFAULT_STEP_MM
 from contiplan.serving.protocol import (
     MAX_MESSAGE_BYTES,
     ProtocolError,
+    StepEncoder,
     apply,
     decode_request,
     encode_reply,
     error_reply,
+    ok_reply,
+    step_many_targets,
 )
 from contiplan.serving.session import DEFAULT_PLANNER, Session, check_record_path
 
 DEFAULT_BIND = "tcp://127.0.0.1:5555"
 DEFAULT_IDLE_TIMEOUT_S = 60.0
 DEFAULT_MAX_CLIENTS = 64
+# Planning time a step_many takes before the socket is read again, s: another client's request
+# waits behind a long step_many for about this long (and one step) at most.
+STEP_MANY_SLICE_S = 0.0005
+# Requests a client may send while its step_many is served (a DEALER need not wait); further
+# ones are answered at once with an error.
+MAX_WAITING_REQUESTS = 100
 
 
 def require_zmq() -> Any:
@@ -156,14 +169,16 @@ def record_path_in(record_dir: FilePath, out: object) -> FilePath:
 
 
 class _Client:
-    """A client's session and when it was last heard from."""
+    """A client's session, when it was last heard from, and its step_many being served."""
 
-    __slots__ = ("last_seen", "record_path", "session")
+    __slots__ = ("backlog", "job", "last_seen", "record_path", "session")
 
     def __init__(self, session: Session) -> None:
         self.session = session
         self.last_seen = time.monotonic()
         self.record_path: FilePath | None = None
+        self.job: _Job | None = None
+        self.backlog: deque[tuple[list[bytes], bytes]] = deque()
 
     def flush(self) -> str | None:
         """Write the recording again, if there is one; returns an error line when it fails."""
@@ -174,6 +189,41 @@ class _Client:
         except ContiplanError as exc:
             return f"recording {self.record_path} not written: {exc}"
         return None
+
+
+def _error_frame(exc: Exception, ident: object) -> bytes:
+    """The error reply to a request that raised ``exc``; anything but a ContiplanError is a
+    bug, answered as an internal error and said on stderr (the server keeps serving)."""
+    if not isinstance(exc, ContiplanError):
+        print(f"contiplan serve: internal error (please report): {exc!r}", file=sys.stderr)
+    return encode_reply(error_reply(exc, ident))
+
+
+class _Job:
+    """A step_many being taken: its session, its path points and the step objects so far."""
+
+    __slots__ = ("done", "envelope", "ident", "parts", "points", "session")
+
+    def __init__(self, session: Session, points: Any, ident: object) -> None:
+        self.session, self.points, self.ident = session, points, ident
+        self.envelope: list[bytes] = []
+        self.done = 0
+        self.parts: list[bytes] = []
+
+    def advance(self, encoder: StepEncoder, budget_s: float) -> bytes | None:
+        """Take steps for about ``budget_s`` (at least one); the reply once the last is taken,
+        else None. A step that fails raises (the steps before it stay taken)."""
+        session, points = self.session, self.points
+        clock = time.perf_counter
+        until = clock() + budget_s
+        while self.done < len(points):
+            self.parts.append(encoder.encode(session.step(points[self.done])))
+            self.done += 1
+            if clock() >= until:
+                break
+        if self.done < len(points):
+            return None
+        return ok_reply(b'"steps": [' + b", ".join(self.parts) + b"]", self.ident)
 
 
 # Longest busy-poll window, s (it keeps a core busy: a second is already a lot).
@@ -254,6 +304,8 @@ class Server:
         self.idle_timeout_s = float(idle_timeout_s)
         self.max_clients = max_clients
         self.clients: dict[bytes, _Client] = {}
+        self._encoder = StepEncoder(probe.actuator_names)
+        self._jobs: deque[_Client] = deque()  # clients whose step_many is being served
         self.endpoint: str | None = None
         self.ready = threading.Event()
         self._stopping = threading.Event()
@@ -272,35 +324,51 @@ class Server:
             client = self.clients[identity] = _Client(Session(**self._session_options))
         return client
 
-    def handle(self, identity: bytes, payload: bytes) -> dict[str, Any]:
-        """The reply to one request frame from client ``identity`` (never raises for input)."""
+    def respond(self, identity: bytes, payload: bytes) -> bytes:
+        """The reply frame to one request frame from client ``identity`` (never raises for
+        input); a ``step_many`` is taken whole."""
+        answer = self._begin(identity, payload)
+        return self._continue(answer, math.inf) if isinstance(answer, _Job) else answer
+
+    def _begin(self, identity: bytes, payload: bytes) -> bytes | _Job:
+        """The reply frame to a request, or the job of a step_many (checked, not started)."""
         ident = None
         try:
             request = decode_request(payload)
             ident = request.get("id")
-            op = request["op"]
-            if op == "close":
-                client = self.clients.pop(identity, None)
-                warning = client.flush() if client is not None else None
-                if warning:
-                    raise InvalidInputError(warning)
-                reply: dict[str, Any] = {"closed": client is not None}
-            else:
-                client = self._client(identity)
-                client.last_seen = time.monotonic()
-                if op == "record":
-                    reply = self._record(client, request.get("out"))
-                else:
-                    reply = apply(client.session, request)
-        except ContiplanError as exc:
-            return error_reply(exc, ident)
-        except Exception as exc:  # a bug: answer it, say so on stderr, keep serving
-            print(f"contiplan serve: internal error (please report): {exc!r}", file=sys.stderr)
-            return error_reply(exc, ident)
-        reply = {"ok": True, **reply}
-        if ident is not None:
-            reply["id"] = ident
-        return reply
+            return self._answer(identity, request)
+        except Exception as exc:
+            return _error_frame(exc, ident)
+
+    def _continue(self, job: _Job, budget_s: float) -> bytes | None:
+        """``job.advance``, with an error reply for an exception."""
+        try:
+            return job.advance(self._encoder, budget_s)
+        except Exception as exc:
+            return _error_frame(exc, job.ident)
+
+    def _answer(self, identity: bytes, request: dict[str, Any]) -> bytes | _Job:
+        ident, op = request.get("id"), request["op"]
+        if op == "close":
+            client = self.clients.pop(identity, None)
+            warning = client.flush() if client is not None else None
+            if warning:
+                raise InvalidInputError(warning)
+            return ok_reply(b'"closed": ' + (b"true" if client is not None else b"false"), ident)
+        client = self._client(identity)
+        client.last_seen = time.monotonic()
+        session = client.session
+        if op == "step":
+            if "target" not in request:
+                raise ProtocolError('step needs "target": [x, y, z]')
+            return ok_reply(self._encoder.members(session.step(request["target"])), ident)
+        if op == "step_many":
+            return _Job(session, step_many_targets(session, request), ident)
+        if op == "record":
+            reply = self._record(client, request.get("out"))
+        else:
+            reply = apply(session, request)
+        return ok_reply(encode_reply(reply)[1:-1], ident)
 
     def _record(self, client: _Client, out: object) -> dict[str, Any]:
         """Write ``client``'s recording to ``out`` now and again when its session ends."""
@@ -378,14 +446,19 @@ class Server:
             next_expiry = time.monotonic() + 1.0
             busy_until = 0.0
             while not self._stopping.is_set():
-                # within the busy-poll window after a request, poll without sleeping
-                if poller.poll(0 if time.monotonic() < busy_until else poll_ms):
+                # within the busy-poll window after a request, and while a step_many is being
+                # served, poll without sleeping
+                busy = self._jobs or time.monotonic() < busy_until
+                if poller.poll(0 if busy else poll_ms):
                     self._drain(socket, zmq)
                     busy_until = time.monotonic() + self.busy_poll_s
+                if self._jobs:
+                    self._advance(socket, zmq)
                 if time.monotonic() >= next_expiry:
                     self.expire()
                     next_expiry = time.monotonic() + min(1.0, self.idle_timeout_s / 4)
         finally:
+            self._jobs.clear()
             for identity in list(self.clients):
                 self._note(self.clients.pop(identity).flush())
             socket.close(linger=0)
@@ -395,7 +468,7 @@ class Server:
             self.ready.clear()
 
     def _drain(self, socket: Any, zmq: Any) -> None:
-        """Answer every request waiting on the socket."""
+        """Answer every request waiting on the socket (or queue it behind its client's job)."""
         while not self._stopping.is_set():
             try:
                 frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
@@ -405,18 +478,64 @@ class Server:
             # A REQ client puts an empty delimiter frame first; a DEALER client need not.
             envelope = [identity, b""] if len(rest) >= 2 and rest[0] == b"" else [identity]
             body = rest[len(envelope) - 1 :]
-            if len(body) == 1:
-                reply = self.handle(identity, body[0])
-            else:
-                reply = error_reply(ProtocolError("a request is one JSON object in one frame"))
-            try:
-                payload = encode_reply(reply)
-            except (TypeError, ValueError) as exc:  # a bug: answer it, keep serving
-                print(f"contiplan serve: internal error (please report): {exc!r}", file=sys.stderr)
-                payload = encode_reply(error_reply(exc, reply.get("id")))
-            # A client whose queue is full (it stopped reading) loses this reply.
-            with contextlib.suppress(zmq.Again):
-                socket.send_multipart([*envelope, payload], zmq.NOBLOCK)
+            if len(body) != 1:
+                error = ProtocolError("a request is one JSON object in one frame")
+                self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
+                continue
+            client = self.clients.get(identity)
+            if client is not None and client.job is not None:
+                if len(client.backlog) < MAX_WAITING_REQUESTS:
+                    client.backlog.append((envelope, body[0]))
+                else:
+                    error = InvalidInputError(
+                        f"more than {MAX_WAITING_REQUESTS} requests sent while a step_many is "
+                        "served: this one is refused"
+                    )
+                    self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
+                continue
+            self._take(socket, zmq, identity, envelope, body[0])
+
+    def _take(self, socket: Any, zmq: Any, identity: bytes, envelope: list[bytes],
+              payload: bytes) -> None:  # fmt: skip
+        """Answer a request, or start its step_many."""
+        answer = self._begin(identity, payload)
+        if isinstance(answer, _Job):
+            answer.envelope = envelope
+            client = self.clients[identity]
+            client.job = answer
+            self._jobs.append(client)
+        else:
+            self._send(socket, zmq, envelope, answer)
+
+    def _advance(self, socket: Any, zmq: Any) -> None:
+        """One slice of the next step_many in turn; once it is done, its reply, then its
+        client's waiting requests (up to the next step_many)."""
+        client = self._jobs.popleft()
+        job = client.job
+        reply = self._continue(job, STEP_MANY_SLICE_S)
+        client.last_seen = time.monotonic()
+        if reply is None:
+            self._jobs.append(client)
+            return
+        client.job = None
+        self._send(socket, zmq, job.envelope, reply)
+        identity = job.envelope[0]
+        while True:
+            current = self.clients.get(identity)
+            if current is not None and current is not client:
+                # a close in the backlog ended the session: the rest is the new session's
+                current.backlog.extend(client.backlog)
+                client.backlog.clear()
+                client = current
+            if client.job is not None or not client.backlog:
+                return
+            envelope, payload = client.backlog.popleft()
+            self._take(socket, zmq, identity, envelope, payload)
+
+    def _send(self, socket: Any, zmq: Any, envelope: list[bytes], payload: bytes) -> None:
+        # A client whose queue is full (it stopped reading) loses this reply.
+        with contextlib.suppress(zmq.Again):
+            socket.send_multipart([*envelope, payload], zmq.NOBLOCK)
 
     def serve_until_signalled(self, announce: Any = None) -> None:
         """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""

@@ -1,13 +1,14 @@
 """A steering session: a robot, a planner and optional obstacles, fed one tip target at a time.
 
 The session is what ``contiplan serve`` keeps per client and what the live viewer drives. Each
-step hands one path point ``Q_k`` to the planner and measures the answer independently of it:
-the tip error by forward kinematics, the deviation ``d_k`` from the track laid so far
-(:mod:`contiplan.metrics`, exact, with a growing track so a long session stays fast) and, with a
-scene, the body's clearance. A stream of points can also be resampled by arc length at the
-session's step first, as ``contiplan track`` resamples a CSV path. Whatever the session did since
-its last reset can be written at any time as a ``contiplan.track/1`` result
-(docs/conventions.md), which ``plot``, ``animate``, ``view`` and ``trajectory`` read.
+step hands one path point ``Q_k`` to the planner and measures the answer: the tip error by
+forward kinematics, the deviation ``d_k`` from the track laid so far (:mod:`contiplan.metrics`,
+exact, with a growing track so a long session stays fast; taken from the planner's step when it
+measured it exactly, as pahf-refine does) and, with a scene, the body's clearance. A stream of
+points can also be resampled by arc length at the session's step first, as ``contiplan track``
+resamples a CSV path. Whatever the session did since its last reset can be written at any time
+as a ``contiplan.track/1`` result (docs/conventions.md), which ``plot``, ``animate``, ``view``
+and ``trajectory`` read.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ DEFAULT_PLANNER = "pahf-refine"
 # Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
 # the memory a client can make the server hold).
 DEFAULT_MAX_STEPS = 200_000
+_NO_POSITIONS = np.empty(0)
+_NO_POSITIONS.flags.writeable = False
 
 
 class SessionStep(NamedTuple):
@@ -190,7 +193,8 @@ class Session:
         """One step and a deviation straight ahead of the tip, so no real step compiles."""
         self.reset()
         joints, frames = forward_kinematics(self.planner.config_)
-        self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
+        step = self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
+        self._track.deviation(step.config)  # measured here also when the planner gave it
 
     def reset(self, config: object = None) -> None:
         """Start again from ``config`` (3n,), default ``C_init``; forgets every step.
@@ -250,6 +254,8 @@ class Session:
 
     def actuators(self, config: np.ndarray) -> np.ndarray:
         """Actuator positions (a,) of ``config`` (3n,), mm from ``C_init``."""
+        if not self.actuator_names:
+            return _NO_POSITIONS
         return np.asarray(self._actuators.positions(config), dtype=float).reshape(-1)
 
     # -- steps ------------------------------------------------------------------------------
@@ -282,7 +288,10 @@ class Session:
         forward_kinematics_kernel(config, self._joints, self._frames)
         tip = self._joints[-1]
         tip_error = math.hypot(tip[0] - point[0], tip[1] - point[1], tip[2] - point[2])
-        deviation = self._track.deviation(config)
+        # the planner's exact d_k, when it measured one (pahf-refine), is the metric's already
+        deviation = result.deviation_mm
+        if not math.isfinite(deviation):
+            deviation = self._track.deviation(config)
         self._points.append(point)
         self._configs.append(config)
         self._tip_errors.append(tip_error)
@@ -317,7 +326,7 @@ class Session:
         if self.scene is not None:
             from contiplan.obstacles.clearance import body_clearance
 
-            clearance = body_clearance(self.robot, config, self.scene)
+            clearance = float(body_clearance(self.robot, config, self.scene))
         return SessionStep(
             step=len(self._points), target=point, config=config,
             actuators=positions, tip_error_mm=tip_error, deviation_mm=deviation,
@@ -343,13 +352,13 @@ class Session:
 
         Every target is checked before the first step is taken.
         """
-        return [self.step(point) for point in _check_points(targets)]
+        return [self.step(point) for point in check_targets(targets)]
 
     def resampled(self, points: object) -> np.ndarray:
         """The polyline from the last path point through ``points`` (m, 3), mm, resampled every
         ``step_mm`` of arc length, its last point kept (as ``contiplan track`` resamples a CSV
         path); shape (p, 3), empty for a polyline of zero length."""
-        vertices = np.vstack([self._last_point, _check_points(points)])
+        vertices = np.vstack([self._last_point, check_targets(points)])
         return resample_polyline(vertices, self.step_mm)
 
     def follow(self, points: object) -> list[SessionStep]:
@@ -490,7 +499,7 @@ def _check_start(robot: Robot, config: object) -> np.ndarray:
         ) from None
 
 
-def _check_points(values: object) -> np.ndarray:
+def check_targets(values: object) -> np.ndarray:
     """A non-empty sequence of targets as an array (m, 3)."""
     if not isinstance(values, list | tuple | np.ndarray) or len(values) == 0:
         raise ConfigurationError("targets is a non-empty list of [x, y, z] points")
