@@ -15,7 +15,9 @@ server sees evenly spaced requests, as from controllers running on their own clo
 (``--phase together`` sends every client's request at the same instant instead: the worst
 case, where a request waits for the others ahead of it). Multi-client rows pool every client's
 round trips; a second table gives each client's own median and p99. The server's resident size
-is read from /proc after the first second and at the end of the single-client run.
+is read from /proc after the first second and at the end of the single-client run. CPU time a
+request (user and system, all threads, from /proc and ``time.process_time``) is given for the
+server and for the clients together: unlike round trips, it hardly depends on the load.
 
 A first pair of rows per planner is the server's own work for a step request in this process,
 without a socket, in CPU time (``time.thread_time``, which load on other cores does not
@@ -49,6 +51,13 @@ def _rss_mb(pid: int) -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def _cpu_s(pid: int) -> float:
+    """User and system CPU time of process ``pid`` (all its threads) so far, s."""
+    with open(f"/proc/{pid}/stat") as stat:
+        fields = stat.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _load() -> str:
@@ -97,6 +106,7 @@ def _client(endpoint: str, points: list, rate: float, duration: float, phase_s: 
     first = clock() + max(0.0, start_at.value - time.time()) + phase_s
     deadline, tick, k = first + duration, first, 0
     times = []
+    cpu_start = time.process_time()
     while True:
         now = clock()
         if tick >= deadline:
@@ -117,17 +127,19 @@ def _client(endpoint: str, points: list, rate: float, duration: float, phase_s: 
             counts["disorder"] += 1
         k += 1
         tick += period
+    cpu_s = time.process_time() - cpu_start
     socket.close(linger=0)
     context.term()
-    results.put({"phase_s": phase_s, "times": np.array(times), **counts})
+    results.put({"phase_s": phase_s, "times": np.array(times), "cpu_s": cpu_s, **counts})
 
 
 def _run_clients(
     endpoint: str, points: np.ndarray, rate: float, duration: float, clients: int,
-    together: bool, server_pid: int | None = None,
+    together: bool, server_pid: int, measure_rss: bool = False,
 ) -> list[dict]:  # fmt: skip
-    """``clients`` client processes at ``rate`` each; their results, and with ``server_pid``
-    the server's resident size after the first second and at the end (in the first result)."""
+    """``clients`` client processes at ``rate`` each; their results, the server's CPU time over
+    the run (in the first result), and with ``measure_rss`` its resident size after the first
+    second and at the end."""
     spawn = multiprocessing.get_context("spawn")
     ready, start_at, results = spawn.Semaphore(0), spawn.Value("d", 0.0), spawn.Queue()
     targets = points.tolist()
@@ -142,13 +154,15 @@ def _run_clients(
     for _ in processes:
         if not ready.acquire(timeout=120):
             raise RuntimeError("a client process did not start")
+    server_cpu_s = _cpu_s(server_pid)
     start_at.value = time.time() + 0.2
     rss = {}
-    if server_pid is not None:
+    if measure_rss:
         time.sleep(1.2)
         rss["rss_start_mb"] = _rss_mb(server_pid)
     runs = [results.get(timeout=duration + 120) for _ in processes]
-    if server_pid is not None:
+    rss["server_cpu_s"] = _cpu_s(server_pid) - server_cpu_s
+    if measure_rss:
         rss["rss_end_mb"] = _rss_mb(server_pid)
     for process in processes:
         process.join(30)
@@ -175,11 +189,16 @@ def _row(planner: str, mode: str, runs: list[dict], load: str) -> dict:
         errors=sum(r["errors"] for r in runs),
         late_ticks=sum(r["late"] for r in runs),
         rss_growth_mb="-",
+        server_cpu_us="-",
+        client_cpu_us="-",
         p99_goal="met" if np.percentile(times, 99) <= GOAL_P99_S else "missed",
         load_1_5_15=load,
     )
     if "rss_start_mb" in runs[0]:
         row["rss_growth_mb"] = f"{runs[0]['rss_end_mb'] - runs[0]['rss_start_mb']:.2f}"
+    if "server_cpu_s" in runs[0]:  # per request; resets (one in 50 requests) included
+        row["server_cpu_us"] = 1e6 * runs[0]["server_cpu_s"] / times.size
+        row["client_cpu_us"] = 1e6 * sum(r["cpu_s"] for r in runs) / times.size
     return row
 
 
@@ -235,11 +254,12 @@ def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[
     try:
         endpoint = process.stdout.readline().split()[3]
         load = _load()
-        single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid)
+        single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid,
+                              measure_rss=True)  # fmt: skip
         rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", single, f"{load} .. {_load()}")]
         load = _load()
         runs = _run_clients(endpoint, points, args.client_rate, args.duration, args.clients,
-                            args.phase == "together")  # fmt: skip
+                            args.phase == "together", process.pid)  # fmt: skip
         mode = f"{args.clients} x {args.client_rate:g} Hz, {args.phase}{label}"
         rows.append(_row(planner, mode, runs, f"{load} .. {_load()}"))
         per_client = [
