@@ -4,8 +4,9 @@ One thread serves every client in turn, and a client's replies come in the order
 requests. A ``step_many`` is taken in slices of about ``STEP_MANY_SLICE_S`` of planning, with
 the requests of other clients answered between them (a request its own client sends meanwhile
 waits behind it). A client is known by its ZeroMQ identity; its session is made on its first
-request and freed on ``close`` or when it has sent nothing for ``idle_timeout_s``. Recordings are written again (flushed) whenever a session ends: ``close``,
-the idle timeout, or the server stopping (SIGTERM, SIGINT).
+request and freed on ``close`` or when it has sent nothing for ``idle_timeout_s``. Recordings
+are written again (flushed) whenever a session ends: ``close``, the idle timeout, or the server
+stopping (SIGTERM, SIGINT).
 
 The socket binds to the loopback interface only, unless ``allow_remote`` is given together with
 CURVE keys: ZeroMQ then encrypts every connection and accepts only clients whose public key is
