@@ -10,7 +10,13 @@ import pytest
 
 from contiplan.planners.outcome import Outcome, SegmentLimit
 from contiplan.serving import protocol
-from contiplan.serving.protocol import StepEncoder, encode_reply, ok_reply, step_reply
+from contiplan.serving.protocol import (
+    StepEncoder,
+    encode_members,
+    encode_reply,
+    ok_reply,
+    step_reply,
+)
 from contiplan.serving.session import SessionStep
 
 SPECIAL = [0.0, -0.0, 1e-9, 1.234567e-9, 1e16, 1e-300, 5e-324, 1.7976931348623157e308, math.pi,
@@ -82,4 +88,4 @@ def test_ok_reply_is_what_json_dumps_writes(ident):
         reply = {"ok": True, **fields}
         if ident is not None:
             reply["id"] = ident
-        assert ok_reply(encode_reply(fields)[1:-1], ident) == json.dumps(reply).encode()
+        assert ok_reply(encode_members(fields), ident) == json.dumps(reply).encode()

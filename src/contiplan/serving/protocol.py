@@ -6,7 +6,7 @@ with ``"ok"``, and an error is ``{"ok": false, "error": "one line"}``.
 
 Replies are written as ``json.dumps`` writes them (``", "`` and ``": "`` between items, so a
 client that looks for ``"ok": true`` finds it). A step reply, the one a controller asks for at
-every cycle, is written by :func:`encode_step` from parts: its floats by msgspec when it is
+every cycle, is written by :class:`StepEncoder` from parts: its floats by msgspec when it is
 installed (a shortest round-trip form, several times faster than ``float.__repr__``; the same
 numbers, an exponent spelled ``1e-9`` instead of ``1e-09``), else by ``json.dumps``.
 """
@@ -39,6 +39,7 @@ OPERATIONS: dict[str, frozenset[str]] = {
 }
 
 
+# The fields each operation accepts, "op" and "id" included.
 _FIELDS = {op: fields | {"op", "id"} for op, fields in OPERATIONS.items()}
 
 
@@ -185,12 +186,13 @@ def encode_reply(reply: dict[str, Any]) -> bytes:
 
 def ok_reply(fields: bytes, ident: object = None) -> bytes:
     """``{"ok": true, FIELDS}`` (and the request's id), as :func:`encode_reply` writes it;
-    ``fields`` are encoded object members (``b'"a": 1, "b": 2'``, or empty)."""
+    ``fields`` are encoded object members (``b'"a": 1, "b": 2'``, or empty; see
+    :func:`encode_members`)."""
     tail = b"}" if ident is None else b', "id": ' + json.dumps(ident).encode("utf-8") + b"}"
     return b'{"ok": true' + (b", " + fields if fields else b"") + tail
 
 
-def _members(reply: dict[str, Any]) -> bytes:
+def encode_members(reply: dict[str, Any]) -> bytes:
     """The members of an object as :func:`encode_reply` writes them (without the braces)."""
     return encode_reply(reply)[1:-1]
 
@@ -219,8 +221,8 @@ class StepEncoder:
 
     def members(self, step: SessionStep) -> bytes:
         """The step object's members, without the braces."""
-        if _fast_encode is None:  # pragma: no cover - see above
-            return _members(step_reply(step, self.names))
+        if _fast_encode is None:
+            return encode_members(step_reply(step, self.names))
         number = _fast_encode
         if self._keys:
             values = _float_list(step.actuators.tolist())[1:-1].split(b", ")
@@ -231,7 +233,7 @@ class StepEncoder:
         rare = (
             b'"limits": [], "outside_limits": []'
             if not step.limits and not step.outside_limits
-            else _members({
+            else encode_members({
                 "limits": [{"segment": segment, "limit": limit} for segment, limit in step.limits],
                 "outside_limits": list(step.outside_limits),
             })

@@ -43,6 +43,7 @@ from contiplan.serving.protocol import (
     StepEncoder,
     apply,
     decode_request,
+    encode_members,
     encode_reply,
     error_reply,
     ok_reply,
@@ -368,7 +369,7 @@ class Server:
             reply = self._record(client, request.get("out"))
         else:
             reply = apply(session, request)
-        return ok_reply(encode_reply(reply)[1:-1], ident)
+        return ok_reply(encode_members(reply), ident)
 
     def _record(self, client: _Client, out: object) -> dict[str, Any]:
         """Write ``client``'s recording to ``out`` now and again when its session ends."""

@@ -42,6 +42,7 @@ DEFAULT_PLANNER = "pahf-refine"
 # Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
 # the memory a client can make the server hold).
 DEFAULT_MAX_STEPS = 200_000
+# The actuator positions of a robot without actuation (shared, read-only).
 _NO_POSITIONS = np.empty(0)
 _NO_POSITIONS.flags.writeable = False
 
@@ -403,8 +404,9 @@ class Session:
         and the targets refused as blocked, and ``stop`` names the first of them (for a refused
         target, the step it would have been). The refused targets, which have no configuration,
         are kept in the result's ``refused_targets``: ``{"after_step", "target", "reason",
-        "clearance_mm", "obstacle"}`` each (``after_step`` the steps taken before it, mm and
-        the obstacle as ``Scene.describe`` names it).
+        "clearance_mm", "obstacle"}`` each (``after_step``: the steps taken before it;
+        ``target`` (3,) and ``clearance_mm`` in mm, the latter negative: how deep the tip's body
+        would be inside ``obstacle``, named as ``Scene.describe`` names it).
         """
         configs = np.array(self._configs)
         points = self.path_points
