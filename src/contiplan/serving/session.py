@@ -1,13 +1,14 @@
 """A steering session: a robot, a planner and optional obstacles, fed one tip target at a time.
 
 The session is what ``contiplan serve`` keeps per client and what the live viewer drives. Each
-step hands one path point ``Q_k`` to the planner and measures the answer independently of it:
-the tip error by forward kinematics, the deviation ``d_k`` from the track laid so far
-(:mod:`contiplan.metrics`, exact, with a growing track so a long session stays fast) and, with a
-scene, the body's clearance. A stream of points can also be resampled by arc length at the
-session's step first, as ``contiplan track`` resamples a CSV path. Whatever the session did since
-its last reset can be written at any time as a ``contiplan.track/1`` result
-(docs/conventions.md), which ``plot``, ``animate``, ``view`` and ``trajectory`` read.
+step hands one path point ``Q_k`` to the planner and measures the answer: the tip error by
+forward kinematics, the deviation ``d_k`` from the track laid so far (:mod:`contiplan.metrics`,
+exact, with a growing track so a long session stays fast; taken from the planner's step when it
+measured it exactly, as pahf-refine does) and, with a scene, the body's clearance. A stream of
+points can also be resampled by arc length at the session's step first, as ``contiplan track``
+resamples a CSV path. Whatever the session did since its last reset can be written at any time
+as a ``contiplan.track/1`` result (docs/conventions.md), which ``plot``, ``animate``, ``view``
+and ``trajectory`` read.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ DEFAULT_PLANNER = "pahf-refine"
 # Steps a session keeps since its last reset; beyond, steps are refused until a reset (bounds
 # the memory a client can make the server hold).
 DEFAULT_MAX_STEPS = 200_000
+# The actuator positions of a robot without actuation (shared, read-only).
+_NO_POSITIONS = np.empty(0)
+_NO_POSITIONS.flags.writeable = False
 
 
 class SessionStep(NamedTuple):
@@ -55,7 +59,8 @@ class SessionStep(NamedTuple):
         deviation_mm: ``d_k``: the body's largest distance from the track laid so far, mm.
         clearance_mm: Smallest body clearance to the scene, mm (None without a scene).
         outcome: OK, LIMIT, NOT_CONVERGED, or BLOCKED (the point lies in an obstacle: the step
-            was not taken, ``step`` did not advance and the configuration is unchanged).
+            was not taken, ``step`` did not advance and the configuration is unchanged; the
+            recording keeps the refused target, see :meth:`Session.result`).
         limits: The limits that kept the tip off the point, ``(segment, limit)`` with a 1-based
             segment and ``length_min``, ``length_max`` or ``theta_max``; empty unless LIMIT.
         outside_limits: Names of the actuators ``actuators`` puts beyond their position limits
@@ -122,7 +127,8 @@ class Session:
         params: Planner options when ``planner`` is a name (as ``--param``).
         step_mm: Arc-length step (mm) at which :meth:`follow` resamples a stream and
             :meth:`toward` advances; default 2.
-        max_steps: Most steps kept between resets (bounds memory); default 200,000.
+        max_steps: Most steps and refused targets kept between resets (bounds memory);
+            default 200,000.
         cycle_s: Controller cycle of the online set-points, s (robots whose actuators all have
             velocity and acceleration limits); default 0.001.
         target_period_s: Time between steps for the set-points (their target velocity is the
@@ -188,7 +194,8 @@ class Session:
         """One step and a deviation straight ahead of the tip, so no real step compiles."""
         self.reset()
         joints, frames = forward_kinematics(self.planner.config_)
-        self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
+        step = self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
+        self._track.deviation(step.config)  # measured here also when the planner gave it
 
     def reset(self, config: object = None) -> None:
         """Start again from ``config`` (3n,), default ``C_init``; forgets every step.
@@ -214,6 +221,7 @@ class Session:
         self._deviations: list[float] = []
         self._times: list[float] = []
         self._outcomes: list[tuple[Outcome, tuple[SegmentLimit, ...]]] = []
+        self._refused: list[dict[str, Any]] = []
 
     @property
     def steps(self) -> int:
@@ -247,6 +255,8 @@ class Session:
 
     def actuators(self, config: np.ndarray) -> np.ndarray:
         """Actuator positions (a,) of ``config`` (3n,), mm from ``C_init``."""
+        if not self.actuator_names:
+            return _NO_POSITIONS
         return np.asarray(self._actuators.positions(config), dtype=float).reshape(-1)
 
     # -- steps ------------------------------------------------------------------------------
@@ -256,15 +266,19 @@ class Session:
 
         Raises:
             ConfigurationError: ``target`` is not three finite numbers.
-            InvalidInputError: ``max_steps`` steps were taken since the reset.
+            InvalidInputError: ``max_steps`` steps were taken (or targets refused) since the
+                reset.
         """
         point = _check_point(target)
-        if self.scene is not None and self._blocked(point):
-            return self._step_record(point, None, Outcome.BLOCKED, ())
-        if len(self._points) >= self.max_steps:
+        if len(self._points) + len(self._refused) >= self.max_steps:
             raise InvalidInputError(
                 f"the session holds its most steps ({self.max_steps}); reset to go on"
             )
+        if self.scene is not None:
+            refused = self._blockage(point)
+            if refused is not None:
+                self._refused.append(refused)
+                return self._step_record(point, None, Outcome.BLOCKED, ())
         clock = time.perf_counter
         began = clock()
         result = self.planner.step(point)
@@ -275,7 +289,10 @@ class Session:
         forward_kinematics_kernel(config, self._joints, self._frames)
         tip = self._joints[-1]
         tip_error = math.hypot(tip[0] - point[0], tip[1] - point[1], tip[2] - point[2])
-        deviation = self._track.deviation(config)
+        # the planner's exact d_k, when it measured one (pahf-refine), is the metric's already
+        deviation = result.deviation_mm
+        if not math.isfinite(deviation):
+            deviation = self._track.deviation(config)
         self._points.append(point)
         self._configs.append(config)
         self._tip_errors.append(tip_error)
@@ -310,32 +327,39 @@ class Session:
         if self.scene is not None:
             from contiplan.obstacles.clearance import body_clearance
 
-            clearance = body_clearance(self.robot, config, self.scene)
+            clearance = float(body_clearance(self.robot, config, self.scene))
         return SessionStep(
             step=len(self._points), target=point, config=config,
             actuators=positions, tip_error_mm=tip_error, deviation_mm=deviation,
             clearance_mm=clearance, outcome=outcome, limits=limits, outside_limits=outside,
         )  # fmt: skip
 
-    def _blocked(self, point: np.ndarray) -> bool:
-        """Whether the tip's body at ``point`` would touch an obstacle (as ``track`` checks)."""
+    def _blockage(self, point: np.ndarray) -> dict[str, Any] | None:
+        """The record of ``point`` refused, if the tip's body there would touch an obstacle (as
+        ``track`` checks: its clearance less the tip radius is negative); else None."""
         from contiplan.obstacles.clearance import point_distances
 
-        distance = point_distances(self.scene, point.reshape(1, 3))[0][0]
-        return bool(distance - self.robot.radius[-1] < 0)
+        distance, _, index = point_distances(self.scene, point.reshape(1, 3))
+        clearance = float(distance[0]) - float(self.robot.radius[-1])
+        if clearance >= 0:
+            return None
+        return {
+            "after_step": len(self._points), "target": point.tolist(), "reason": "blocked",
+            "clearance_mm": clearance, "obstacle": self.scene.describe(int(index[0])),
+        }  # fmt: skip
 
     def step_many(self, targets: object) -> list[SessionStep]:
         """Take each of ``targets`` (m, 3), mm, as the next path point, in order.
 
         Every target is checked before the first step is taken.
         """
-        return [self.step(point) for point in _check_points(targets)]
+        return [self.step(point) for point in check_targets(targets)]
 
     def resampled(self, points: object) -> np.ndarray:
         """The polyline from the last path point through ``points`` (m, 3), mm, resampled every
         ``step_mm`` of arc length, its last point kept (as ``contiplan track`` resamples a CSV
         path); shape (p, 3), empty for a polyline of zero length."""
-        vertices = np.vstack([self._last_point, _check_points(points)])
+        vertices = np.vstack([self._last_point, check_targets(points)])
         return resample_polyline(vertices, self.step_mm)
 
     def follow(self, points: object) -> list[SessionStep]:
@@ -374,26 +398,46 @@ class Session:
     # -- results ----------------------------------------------------------------------------
 
     def result(self) -> TrackResult:
-        """The steps since the reset as a run (as ``track`` returns it)."""
+        """The steps since the reset as a run (as ``track`` returns it).
+
+        A session goes on after a miss, so ``status`` counts the steps that missed their point
+        and the targets refused as blocked, and ``stop`` names the first of them (for a refused
+        target, the step it would have been). The refused targets, which have no configuration,
+        are kept in the result's ``refused_targets``: ``{"after_step", "target", "reason",
+        "clearance_mm", "obstacle"}`` each (``after_step``: the steps taken before it;
+        ``target`` (3,) and ``clearance_mm`` in mm, the latter negative: how deep the tip's body
+        would be inside ``obstacle``, named as ``Scene.describe`` names it).
+        """
         configs = np.array(self._configs)
         points = self.path_points
-        status, stop = "ok", None
         missed = [(k, o) for k, o in enumerate(self._outcomes, start=1) if o[0] != Outcome.OK]
+        notes, stop = [], None
         if missed:
             k, (outcome, limits) = missed[0]
             reason = ", ".join(
                 f"segment {i} at {name}" for i, name in limits
             ) or outcome.name.lower().replace("_", " ")
-            status = (
+            notes.append(
                 f"{len(missed)} of {len(points)} steps missed their point; the first, step {k}: "
                 f"tip {self._tip_errors[k - 1]:.3g} mm from the path point ({reason})"
             )
             stop = Stop(k, outcome, limits)
+        if self._refused:
+            first = self._refused[0]
+            where = ", ".join(f"{v:.1f}" for v in first["target"])
+            notes.append(
+                f"{len(self._refused)} target(s) refused as blocked; the first, after step "
+                f"{first['after_step']}: ({where}) mm is {-first['clearance_mm']:.3g} mm inside "
+                f"{first['obstacle']} (tip radius {self.robot.radius[-1]:g} mm included)"
+            )
+            if stop is None or first["after_step"] < stop.step:
+                stop = Stop(first["after_step"] + 1, Outcome.BLOCKED)
         extra: dict[str, Any] = {}
         if self.scene is not None:
             from contiplan.obstacles.report import clearance_report
 
             extra = clearance_report(self.scene, self.planner, configs)
+            extra["refused_targets"] = [dict(entry) for entry in self._refused]
         return TrackResult(
             robot=self.robot,
             planner=self.planner.name,
@@ -404,7 +448,7 @@ class Session:
             tip_error_mm=np.array(self._tip_errors),
             deviation_mm=np.array(self._deviations),
             step_time_s=np.array(self._times),
-            status=status,
+            status="; ".join(notes) or "ok",
             stop=stop,
             extra=extra,
         )
@@ -457,7 +501,7 @@ def _check_start(robot: Robot, config: object) -> np.ndarray:
         ) from None
 
 
-def _check_points(values: object) -> np.ndarray:
+def check_targets(values: object) -> np.ndarray:
     """A non-empty sequence of targets as an array (m, 3)."""
     if not isinstance(values, list | tuple | np.ndarray) or len(values) == 0:
         raise ConfigurationError("targets is a non-empty list of [x, y, z] points")
