@@ -1,10 +1,15 @@
 """Whole PAHF runs with their tracking error in one compiled call (the dataset's inner loop).
 
-:func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), the
-same number as ``PAHF(robot, iv).track(path).error_mm``, but without building a result: the
-deviation is folded into the run and only its running maximum ``w`` is kept. That allows exact
-shortcuts, none of which changes a bit of the result (it is the largest of the squared distances
-that exceed ``w``, each computed exactly as :mod:`contiplan.metrics` does):
+:func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), the same
+number as ``PAHF(robot, iv).track(path).error_mm``, but without building a result: the run's states
+are kept, and only once the tip has reached every path point (a run that misses one needs no
+metric) are the steps measured, the last first, keeping only the running maximum ``w`` of the
+deviation. The maximum does not depend on the order, and the deviation mostly grows along a run, so
+the last steps give ``w`` near its final value at once and most samples of the others are settled
+by the bounds below (on 8 dataset paths of sim3: a third of the cheap bounds and an eighth of the
+exact nearest-edge searches of path order). That allows exact shortcuts, none of which changes a
+bit of the result (it is the largest of the squared distances that exceed ``w``, each computed
+exactly as :mod:`contiplan.metrics` does):
 
 - a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum;
   bounds come from cheap positions (angle addition) and cheap edge tests (the edge at the
@@ -90,6 +95,10 @@ class RunState(NamedTuple):
     # then segment, sample index and nearest edge found.
     candidate_bounds: np.ndarray
     candidate_samples: np.ndarray  # (n m, 3) int64
+    # The run's states, step k in row k (p steps): taken by the metric after the run.
+    config_history: np.ndarray  # (p, 3n)
+    joint_history: np.ndarray  # (p, n + 1, 3)
+    frame_history: np.ndarray  # (p, n + 1, 3, 3)
 
 
 @njit(cache=True)
@@ -209,18 +218,31 @@ def body_running_max_kernel(state, m, track, count, worst2):
 def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state):
     """``Error_path`` (mm) of one PAHF run with ``iv`` (3,) along ``track``; inf on a miss."""
     config, joints, frames = state.config, state.joints, state.frames
+    configs, joint_history, frame_history = (state.config_history, state.joint_history,
+                                             state.frame_history)  # fmt: skip
     config[:] = initial_config
     forward_kinematics_kernel(config, joints, frames)
-    worst2 = 0.0
     points, targets, flags = track.points, state.targets, state.limit_flags
     length_min, length_max, theta_max = limits
-    for k in range(points.shape[0]):
+    steps = points.shape[0]
+    for k in range(steps):
         tip_error = pahf_step_kernel(
             joints, frames, config, points[k], iv[0], iv[1], iv[2], length_min, length_max,
             theta_max, targets, flags,
         )  # fmt: skip
         if not tip_error <= tip_tolerance:
             return np.inf
+        configs[k] = config
+        joint_history[k] = joints
+        frame_history[k] = frames
+    # The maximum over the steps does not depend on their order; the deviation mostly grows
+    # along a run, so the last steps first give a large maximum early, which settles most
+    # samples of the other steps without an exact search.
+    worst2 = 0.0
+    for k in range(steps - 1, -1, -1):
+        config[:] = configs[k]
+        joints[:] = joint_history[k]
+        frames[:] = frame_history[k]
         worst2 = body_running_max_kernel(state, m, track, track.initial_count + k + 1,
                                          worst2)  # fmt: skip
     return np.sqrt(worst2)
@@ -230,9 +252,11 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
 def grid_errors_kernel(track, initial_config, limits, ivs, m, tip_tolerance, out):
     """``Error_path`` of every IV row of ``ivs`` (g, 3) into ``out`` (g,)."""
     n = initial_config.shape[0] // 3
+    p = track.points.shape[0]
     state = RunState(np.empty(3 * n), np.empty((n + 1, 3)), np.empty((n + 1, 3, 3)),
                      np.empty((n + 1, 3)), np.zeros(n, dtype=np.int64), np.empty(n * m),
-                     np.empty((n * m, 3), dtype=np.int64))  # fmt: skip
+                     np.empty((n * m, 3), dtype=np.int64), np.empty((p, 3 * n)),
+                     np.empty((p, n + 1, 3)), np.empty((p, n + 1, 3, 3)))  # fmt: skip
     for g in range(ivs.shape[0]):
         out[g] = path_error_kernel(track, initial_config, limits, ivs[g], m, tip_tolerance, state)
 
