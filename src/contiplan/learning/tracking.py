@@ -49,7 +49,7 @@ from contiplan.paths.polyline import (
     window_nearest_kernel,
 )
 from contiplan.planners.base import Planner
-from contiplan.planners.pahf import check_iv, pahf_step_kernel
+from contiplan.planners.pahf import check_iv, fit_tip_error_kernel, joint_targets_kernel
 
 TIP_TOLERANCE_MM = Planner.tip_tolerance_mm
 
@@ -143,7 +143,9 @@ def body_running_max_kernel(state, m, track, count, worst2):
     line, edges = track.line, track.edges
     n = config.shape[0] // 3
     worst = np.sqrt(worst2)
-    reach = worst - COVER_MARGIN_MM  # arc length (mm) up to which samples are settled
+    cover = worst - COVER_MARGIN_MM  # a sample whose bound is below this is settled, mm
+    cover2 = cover * cover if cover > 0.0 else -1.0
+    reach = cover  # arc length (mm) up to which samples are settled
     arc0 = 0.0  # arc length at the segment's base, mm
     edge = 0  # the nearest edge of the last sample bounded
     shift = 0.0  # track arc length of its foot less its body arc length, mm
@@ -151,13 +153,22 @@ def body_running_max_kernel(state, m, track, count, worst2):
     for i in range(n):
         length, phi, theta = config[i], config[n + i], config[2 * n + i]
         cp, sp = np.cos(phi), np.sin(phi)
-        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
+        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only:
+        # P_i + vj a + sj b with a = radius R_i (cos phi, sin phi, 0) and b = radius R_i z.
         alpha = theta / (m - 1)
         radius = length / theta if theta > 0.0 else 0.0
         half = np.sin(0.5 * alpha)
         v1, s1 = 2.0 * half * half, np.sin(alpha)
+        ox, oy, oz = joints[i, 0], joints[i, 1], joints[i, 2]
+        ax = radius * (frames[i, 0, 0] * cp + frames[i, 0, 1] * sp)
+        ay = radius * (frames[i, 1, 0] * cp + frames[i, 1, 1] * sp)
+        az = radius * (frames[i, 2, 0] * cp + frames[i, 2, 1] * sp)
+        bx, by, bz = radius * frames[i, 0, 2], radius * frames[i, 1, 2], radius * frames[i, 2, 2]
         vj, sj = 0.0, 0.0
         spacing = length / (m - 1)  # arc length between samples, mm
+        # A settled sample nearer than this also settles the next one: worth its square root.
+        skip = cover - spacing
+        skip2 = skip * skip if skip > 0.0 else -1.0
         done = 0  # the sample (vj, sj) belong to
         j = 0
         while j < m - 1:
@@ -172,25 +183,23 @@ def body_running_max_kernel(state, m, track, count, worst2):
                 vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
                 done += 1
             if theta > 0.0:
-                px, py, pz = _place_kernel(joints, frames, i, radius * cp * vj, radius * sp * vj,
-                                           radius * sj)  # fmt: skip
+                px, py, pz = ox + vj * ax + sj * bx, oy + vj * ay + sj * by, oz + vj * az + sj * bz
             else:
                 px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
             # The body lies along the track: its foot is about as far along as the last one's.
             rough2, edge, foot = edge_at_arc_kernel(px, py, pz, edges, count, edge,
                                                     arc + shift)  # fmt: skip
-            slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
-            if slack < 0.0:
-                rough2, edge = edge_window_kernel(px, py, pz, edges, count, edge - 1)
-                slack = worst - np.sqrt(rough2) - COVER_MARGIN_MM
-            else:
+            if rough2 <= cover2:
                 shift = foot - arc
-            if slack >= 0.0:
-                reach = arc + slack
             else:
-                bounds[found] = rough2
-                samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
-                found += 1
+                rough2, edge = edge_window_kernel(px, py, pz, edges, count, edge - 1)
+                if rough2 > cover2:
+                    bounds[found] = rough2
+                    samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
+                    found += 1
+                    continue
+            if rough2 < skip2:
+                reach = arc + cover - np.sqrt(rough2)
         arc0 += length
     # The unsettled samples exactly, largest bound first, until the bounds left are settled by
     # the maximum (with the margin: a cheap bound is exact only to round-off).
@@ -225,11 +234,14 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
     points, targets, flags = track.points, state.targets, state.limit_flags
     length_min, length_max, theta_max = limits
     steps = points.shape[0]
+    # the IV's cosines and sines once a run (pahf_step_kernel takes them every step)
+    k_l, cos_rot, sin_rot = iv[0], np.cos(iv[1]), np.sin(iv[1])
+    cos_y, sin_y = np.cos(iv[2]), np.sin(iv[2])
     for k in range(steps):
-        tip_error = pahf_step_kernel(
-            joints, frames, config, points[k], iv[0], iv[1], iv[2], length_min, length_max,
-            theta_max, targets, flags,
-        )  # fmt: skip
+        target = points[k]
+        joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, sin_y, targets)
+        tip_error = fit_tip_error_kernel(targets, length_min, length_max, theta_max, config,
+                                         joints, frames, flags, target)  # fmt: skip
         if not tip_error <= tip_tolerance:
             return np.inf
         configs[k] = config
