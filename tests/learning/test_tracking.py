@@ -11,6 +11,7 @@ from contiplan.errors import PlannerError
 from contiplan.learning.grid import IVGrid, mirror_permutation
 from contiplan.learning.sampling import sample_paths
 from contiplan.learning.tracking import grid_errors, path_error
+from contiplan.metrics import deviations
 from contiplan.paths.path import Path
 from contiplan.planners.pahf import PAHF
 from contiplan.scenarios import SIM3_PATHS, TABLE2_IVS
@@ -41,6 +42,25 @@ def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
             )
             expected = [_reference(robot, path, iv) for iv in ivs]
             np.testing.assert_array_equal(grid_errors(robot, path, ivs), expected)
+
+
+def test_kernel_equals_track_error_where_the_deviation_peaks_before_the_end(sim3):
+    """The kernel measures the steps last first; where the largest deviation is at an earlier
+    step (the backward pass must still raise its maximum there), it agrees to the last bit."""
+    ivs = IVGrid.for_robot(sim3).ivs()[::23]
+    peaked_early = 0
+    for c_path in sample_paths(sim3, 4, np.arange(3)):
+        path = Path.from_pcc(sim3, c_path)
+        errors = grid_errors(sim3, path, ivs)
+        for iv, error in zip(ivs, errors, strict=True):
+            result = PAHF(sim3, iv).track(path)
+            if not result.completed:
+                assert error == math.inf
+                continue
+            per_step = deviations(result.configs, path.points)
+            peaked_early += int(np.argmax(per_step) < len(per_step) - 1)
+            assert error == per_step.max()
+    assert peaked_early >= 5  # the case this test is about does occur
 
 
 def test_a_run_stopped_by_a_limit_has_infinite_error(sim3):
