@@ -20,7 +20,7 @@ from contiplan.paths.path import Path  # noqa: E402
 from contiplan.planners.registry import make_planner  # noqa: E402
 from contiplan.scenarios import SIM3_PATHS  # noqa: E402
 from contiplan.serving import Client, CurveKeys, Server, Session  # noqa: E402
-from contiplan.serving.protocol import state_reply  # noqa: E402
+from contiplan.serving.protocol import MAX_TARGETS_PER_REQUEST, state_reply  # noqa: E402
 from contiplan.serving.server import check_bind, is_loopback_endpoint, serve_in_thread  # noqa: E402
 
 LOCAL = "tcp://127.0.0.1:*"
@@ -153,13 +153,21 @@ def test_oversized_messages_are_dropped_and_others_served(server):
 
 
 def test_a_long_step_many_does_not_hold_other_clients():
-    """While a step_many of 5,000 path points is served (in slices), another client's requests
-    are answered; the long reply then has every step, as a session given the points offline
-    gives them; a request the same (DEALER) client sent meanwhile is answered after it."""
-    server, thread = _start()
+    """While a step_many of 10,000 path points (the cap) is served (in slices), another
+    client's requests are answered; the long reply then has every step, as a session given the
+    points offline gives them; a request the same (DEALER) client sent meanwhile is answered
+    after it."""
+    # The server is a thread of this process: each of the other client's round trips waits for
+    # the GIL (a switch interval, 5 ms). pahf-refine's 10,000 steps (the cap) take about a second,
+    # many times five round trips, and the other client connects first, so that the race is
+    # not against a connection's set-up.
+    server, thread = _start(planner="pahf-refine")
     try:
-        angle = np.linspace(0.0, 600.0 * np.pi, 5000)
+        other = _req(server.endpoint)
+        assert _ask(other, b'{"op": "state"}')["ok"]
+        angle = np.linspace(0.0, 1200.0 * np.pi, MAX_TARGETS_PER_REQUEST)
         targets = np.column_stack([5 * np.sin(angle), 5 * np.cos(angle) - 5, 168 + 0 * angle])
+        targets = np.round(targets, 3)
         dealer = zmq.Context.instance().socket(zmq.DEALER)
         dealer.setsockopt(zmq.LINGER, 0)
         dealer.setsockopt(zmq.IDENTITY, b"long")
@@ -170,7 +178,6 @@ def test_a_long_step_many_does_not_hold_other_clients():
         while b"long" not in server.clients or server.clients[b"long"].session.steps == 0:
             assert time.monotonic() < deadline, "the step_many did not start"
             time.sleep(0.001)
-        other = _req(server.endpoint)
         for k in range(1, 6):
             assert (
                 _ask(other, json.dumps({"op": "step", "target": [0, 0, 170 + k]}).encode())["step"]
@@ -180,7 +187,7 @@ def test_a_long_step_many_does_not_hold_other_clients():
         assert dealer.poll(60_000)
         reply = json.loads(dealer.recv())
         assert reply["ok"] and reply["id"] == 1 and len(reply["steps"]) == len(targets)
-        offline = Session(server._session_options["robot"], "pahf").step_many(targets)
+        offline = Session(server._session_options["robot"], "pahf-refine").step_many(targets)
         assert np.array_equal([s["config"] for s in reply["steps"]], [s.config for s in offline])
         assert [s["step"] for s in reply["steps"]] == list(range(1, len(targets) + 1))
         assert dealer.poll(10_000)
