@@ -107,12 +107,21 @@ def exact_max_kernel(samples, line, count, hints, dist2, residuals):
     ``residuals`` (S, 3) are corrected.
     """
     vertices = line.vertices
-    order = np.argsort(-dist2)
     worst = 0.0
-    for index in range(order.shape[0]):
-        s = order[index]
-        if dist2[s] <= worst:
+    # The samples in decreasing order of their bound (ties by index), picked one at a time:
+    # few are checked before the bound falls to the maximum, so no sort (and no allocation).
+    # ``after`` and ``after_index`` are the last pick; a checked sample's corrected value is
+    # at most ``worst``, so picking it again ends the loop as it should.
+    after, after_index = np.inf, -1
+    while True:
+        s, bound = -1, -1.0
+        for t in range(dist2.shape[0]):
+            value = dist2[t]
+            if value > bound and (value < after or (value == after and t > after_index)):
+                s, bound = t, value
+        if s < 0 or bound <= worst:
             break
+        after, after_index = bound, s
         best, be = nearest_in_chunks_kernel(samples[s, 0], samples[s, 1], samples[s, 2], line,
                                             count, dist2[s], hints[s], -1.0)  # fmt: skip
         if be != hints[s]:

@@ -41,7 +41,7 @@ from contiplan.planners._refine_track import GrowingTrack
 from contiplan.planners.base import PlannerInputs, StepResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.options import check_integer, check_nonnegative, check_positive
-from contiplan.planners.outcome import step_outcome
+from contiplan.planners.outcome import Outcome, step_outcome
 from contiplan.planners.pahf import DEFAULT_IV, PAHF
 from contiplan.planners.registry import register
 
@@ -54,6 +54,9 @@ DEFAULT_FINE_ITERATIONS = 1
 DEFAULT_EXPLORE_FRACTION = 0.25
 DEFAULT_EXPLORE_ITERATIONS = 4
 DEFAULT_EXPLORE_STARTS = 1
+
+_new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__ (0.1-0.2 us)
+_OK = Outcome.OK
 
 
 @register
@@ -215,7 +218,8 @@ class PAHFRefine(PAHF):
         warm = super()._step(target)
         if self.iterations == 0:
             return warm
-        config = warm.config.copy()
+        # The kernel refines PAHF's result in place, in the planner's own configuration.
+        config = self._config
         explore = -1
         if self.explore_fraction > 0.0 and self.explore_starts > 0 and self.robot.n >= 2:
             # The explore moves in turn, ``explore_starts`` a step.
@@ -245,12 +249,11 @@ class PAHFRefine(PAHF):
                                     track.count, explore, iterations, budget_s)  # fmt: skip
         deviation, tip_error = report.deviation_mm, report.tip_error_mm
         if self.scene is not None and not self._keeps_clearance(config, warm.config):
-            config = warm.config.copy()
+            config[:] = warm.config
             forward_kinematics_kernel(config, self._joints, self._frames)
             # The warm start's d_k is PAHF's unless it was restored onto Q_k (then unknown).
             deviation = math.nan if report.restored else report.warm_deviation_mm
             tip_error = warm.tip_error_mm
-        self._config[:] = config
         self.warm_deviation_.append(report.warm_deviation_mm)
         self.deviation_.append(deviation)
         self.iterations_.append(report.iterations)
@@ -266,9 +269,11 @@ class PAHFRefine(PAHF):
                 else 0.9 * estimate + 0.1 * min(outside_s, 2 * estimate)
             )
         # The tip misses Q_k only where a limit kept PAHF's off it: report PAHF's flags then.
-        flags = warm.limit_flags if tip_error > self.tip_tolerance_mm else 0 * warm.limit_flags
+        if tip_error <= self.tip_tolerance_mm:
+            return _new_tuple(StepResult, (config.copy(), tip_error, _OK, self._no_limits))
+        flags = warm.limit_flags
         return StepResult(
-            config, tip_error, step_outcome(tip_error, self.tip_tolerance_mm, flags), flags
+            config.copy(), tip_error, step_outcome(tip_error, self.tip_tolerance_mm, flags), flags
         )
 
     def _keeps_clearance(self, config: np.ndarray, warm_config: np.ndarray) -> bool:
