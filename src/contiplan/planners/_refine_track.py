@@ -27,15 +27,19 @@ from contiplan.paths.polyline import (
     segment_residual_kernel,
 )
 
+# numpy's error model, as in :mod:`contiplan.planners._refine_kernels`: no zero test on a
+# division (each divisor here is checked), the same results.
+_kernel = njit(cache=True, error_model="numpy")
+
 # The family's edge test compiled inline into the local search's loops (a plain call there made
 # the whole pahf-refine step 7 % slower; the function itself is the same).
-_edge_test = njit(cache=True, inline="always")(segment_residual_kernel.py_func)
+_edge_test = njit(cache=True, inline="always", error_model="numpy")(segment_residual_kernel.py_func)
 
 # Half-width (edges) of the window a local search starts with, before walking downhill.
 _WINDOW = 1
 
 
-@njit(cache=True)
+@_kernel
 def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
     """Nearest point of each sample (S, 3) on ``vertices[:count]`` by local search from ``hints``.
 
@@ -95,7 +99,7 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         residuals[s, 2] = rz
 
 
-@njit(cache=True)
+@_kernel
 def exact_max_kernel(samples, line, count, hints, dist2, residuals):
     """Exact ``max_s dist(samples[s], Gamma)^2`` from local-search values ``dist2`` (S,).
 
