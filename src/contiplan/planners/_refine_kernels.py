@@ -643,14 +643,31 @@ def config_to_curvature_kernel(config, q):
 
 
 @_kernel
-def smooth_max_kernel(d, tau, weights):
-    """Log-sum-exp maximum of ``d`` (S,) at ``tau`` (mm); softmax weights into ``weights``."""
-    top = d.max()
+def max_kernel(values, count):
+    """``values[:count].max()`` (count >= 1; NaN if one is NaN), without the array method's
+    call and its empty-array exception (whose path keeps reference counts)."""
+    top = values[0]
+    if top != top:
+        return top
+    for s in range(1, count):
+        value = values[s]
+        if value != value:
+            return value
+        if value > top:
+            top = value
+    return top
+
+
+@_kernel
+def smooth_max_kernel(d, count, tau, weights):
+    """Log-sum-exp maximum of ``d[:count]`` at ``tau`` (mm); softmax weights into
+    ``weights[:count]``."""
+    top = max_kernel(d, count)
     total = 0.0
-    for s in range(d.shape[0]):
+    for s in range(count):
         weights[s] = np.exp((d[s] - top) / tau)
         total += weights[s]
-    for s in range(d.shape[0]):
+    for s in range(count):
         weights[s] /= total
     return top + tau * np.log(total)
 
@@ -763,7 +780,8 @@ def evaluate_kernel(it, target, limits, m, track):
 @_kernel
 def inner_max(it):
     """Largest local-search distance of iterate ``it`` (mm)."""
-    return np.sqrt(it.dist2.max())
+    dist2 = it.dist2
+    return np.sqrt(max_kernel(dist2, dist2.shape[0]))
 
 
 @_kernel
@@ -964,14 +982,13 @@ def minimax_iteration_kernel(it, trial, search, target, limits, m, track, option
         for j in range(nv):
             tip_map[r, j] = -(a_inv[r, 0] * b_mat[0, j] + a_inv[r, 1] * b_mat[1, j]
                               + a_inv[r, 2] * b_mat[2, j])  # fmt: skip
-    d = scratch.d[:total]
-    weights = scratch.weights[:total]
+    d, weights = scratch.d, scratch.weights  # the first ``total`` entries are used
     peak = scratch.peak
     for s in range(total):
         d[s] = np.sqrt(dist2[s])
         peak[s] = False
-    top = d.max()
-    smooth_max_kernel(d, tau, weights)
+    top = max_kernel(d, total)
+    smooth_max_kernel(d, total, tau, weights)
     gbar[:] = 0.0
     hess[:, :] = 0.0
     # Candidates: the local maxima of the distance along the body and their neighbours, among
