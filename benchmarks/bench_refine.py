@@ -1,9 +1,10 @@
 """``pahf-refine`` against ``optimal``, PAHF and the baselines on sim3, all in this one run.
 
-Goals (docs/pahf_refine.md): ``Error_path`` within 1.25x of ``optimal`` on Paths 1-3 and on
-a random set of two-segment paths (mean and worst ratio), median single-step time <= 100 us,
-p99 <= 300 us. Prints Markdown tables and writes the trade-off figure (iterations or
-time budget per step against the error ratio) to ``docs/img/pahf_refine_tradeoff.png``.
+Goals (docs/pahf_refine.md), at the defaults: mean and worst ``Error_path`` ratios to
+``optimal`` of at most 1.10 and 1.25 on Paths 1-3 and on the random and held-out sets, median
+single-step time <= 50 us, p99 <= 150 us. Prints Markdown tables and writes the trade-off
+figure (iterations or time budget per step against the error ratio) to
+``docs/img/pahf_refine_tradeoff.png``.
 
 The random set: :func:`contiplan.learning.sampling.sample_paths` on sim3, seed 0, the
 evaluation stream, paths 0..49 (ranges in that module), step 2 mm. A second set, paths

@@ -179,7 +179,10 @@ class PAHFRefine(PAHF):
         self._track = GrowingTrack(initial_backbone(self.initial_config_, self.samples_per_segment))
         self._hints = np.zeros(n * (self.samples_per_segment - 1), dtype=np.int64)
         self._inner_hints = np.zeros(n * (self.inner_samples - 1), dtype=np.int64)
-        self._work = None  # built on first use, again when the track's storage grows
+        # Built here, not in the first step (its ~110 arrays cost about half a step); again when
+        # the track's storage grows, or after unpickling.
+        self._work = None
+        self._refine_work()
         self._outside_s = 0.0
         self.warm_deviation_: list[float] = []
         self.deviation_: list[float] = []
