@@ -19,6 +19,7 @@ from contiplan.planners._refine_kernels import (
     Iterate,
     chain_iterate_kernel,
     inverse_spd_kernel,
+    max_kernel,
     new_minimax_scratch,
     positions_kernel,
     sample_jacobian_kernel,
@@ -399,6 +400,32 @@ def test_nearest_search_matches_brute_force():
     assert worst == pytest.approx(brute.max(), abs=1e-9)
     top = int(np.argmax(brute))
     np.testing.assert_allclose(local_residuals[top], residuals[top], atol=1e-9)
+
+
+def test_exact_max_with_tied_bounds():
+    """Every sample twice (their bounds tie): the exact maximum is still the brute-force one."""
+    rng = np.random.default_rng(5)
+    track = _random_track(rng, 120)
+    once = rng.uniform([-15, -15, -10], [15, 15, 120], (30, 3))
+    samples = np.vstack([once, once])
+    brute = np.empty(60)
+    nearest_points_kernel(samples, track.vertices, track.count, brute, np.empty((60, 3)))
+    hints = np.tile(rng.integers(0, track.count - 1, 30), 2)
+    dist2, residuals = np.empty(60), np.empty((60, 3))
+    local_nearest_kernel(samples, track.vertices, track.count, hints, dist2, residuals)
+    assert dist2[:30] == pytest.approx(dist2[30:], abs=0.0)
+    worst = exact_max_kernel(samples, track.line, track.count, hints, dist2, residuals)
+    assert worst == pytest.approx(brute.max(), abs=1e-9)
+
+
+def test_max_kernel_is_the_array_maximum():
+    """``max_kernel`` is numpy's maximum of the first entries, NaN included."""
+    values = np.random.default_rng(6).normal(size=17)
+    for count in (1, 5, 17):
+        assert max_kernel(values, count) == values[:count].max()
+    values[3] = np.nan
+    assert np.isnan(max_kernel(values, 17))
+    assert max_kernel(values, 3) == values[:3].max()
 
 
 def _iterate(n: int, m: int) -> tuple[Iterate, dict[str, np.ndarray]]:

@@ -67,8 +67,9 @@ from contiplan.planners._refine_track import exact_max_kernel, local_nearest_ker
 from contiplan.planners.objective import BEND_LEVER_MM, StepReference
 
 # Every kernel here is compiled with numpy's error model: a float division by zero would give
-# inf or NaN instead of raising (none occurs: each divisor is checked or bounded away from 0),
-# so the divisions carry no zero test and their loops can be vectorised; results are unchanged.
+# inf or NaN instead of raising (none occurs: each divisor is checked or bounded away from 0).
+# Without a division's zero test and its exception path, which holds the arrays in scope, numba
+# prunes most reference counting of the small kernels (docs/pahf_refine.md); same results.
 _kernel = njit(cache=True, error_model="numpy")
 
 # What :func:`minimax_iteration_kernel` did: stopped (no further iteration can help), rejected
