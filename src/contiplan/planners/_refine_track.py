@@ -27,15 +27,19 @@ from contiplan.paths.polyline import (
     segment_residual_kernel,
 )
 
+# numpy's error model, as in :mod:`contiplan.planners._refine_kernels`: no zero test on a
+# division (each divisor here is checked), the same results.
+_kernel = njit(cache=True, error_model="numpy")
+
 # The family's edge test compiled inline into the local search's loops (a plain call there made
 # the whole pahf-refine step 7 % slower; the function itself is the same).
-_edge_test = njit(cache=True, inline="always")(segment_residual_kernel.py_func)
+_edge_test = njit(cache=True, inline="always", error_model="numpy")(segment_residual_kernel.py_func)
 
 # Half-width (edges) of the window a local search starts with, before walking downhill.
 _WINDOW = 1
 
 
-@njit(cache=True)
+@_kernel
 def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
     """Nearest point of each sample (S, 3) on ``vertices[:count]`` by local search from ``hints``.
 
@@ -95,7 +99,7 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         residuals[s, 2] = rz
 
 
-@njit(cache=True)
+@_kernel
 def exact_max_kernel(samples, line, count, hints, dist2, residuals):
     """Exact ``max_s dist(samples[s], Gamma)^2`` from local-search values ``dist2`` (S,).
 
@@ -107,12 +111,21 @@ def exact_max_kernel(samples, line, count, hints, dist2, residuals):
     ``residuals`` (S, 3) are corrected.
     """
     vertices = line.vertices
-    order = np.argsort(-dist2)
     worst = 0.0
-    for index in range(order.shape[0]):
-        s = order[index]
-        if dist2[s] <= worst:
+    # The samples in decreasing order of their bound (ties by index), picked one at a time:
+    # few are checked before the bound falls to the maximum, so no sort (and no allocation).
+    # ``after`` and ``after_index`` are the last pick; a checked sample's corrected value is
+    # at most ``worst``, so picking it again ends the loop as it should.
+    after, after_index = np.inf, -1
+    while True:
+        s, bound = -1, -1.0
+        for t in range(dist2.shape[0]):
+            value = dist2[t]
+            if value > bound and (value < after or (value == after and t > after_index)):
+                s, bound = t, value
+        if s < 0 or bound <= worst:
             break
+        after, after_index = bound, s
         best, be = nearest_in_chunks_kernel(samples[s, 0], samples[s, 1], samples[s, 2], line,
                                             count, dist2[s], hints[s], -1.0)  # fmt: skip
         if be != hints[s]:
