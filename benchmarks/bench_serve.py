@@ -13,7 +13,10 @@ Rows: one client at ``--rate``; then ``--clients`` clients at ``--client-rate`` 
 at once and, by default, staggered: client i's ticks are offset by i/(clients * rate) s, so the
 server sees evenly spaced requests, as from controllers running on their own clocks
 (``--phase together`` sends every client's request at the same instant instead: the worst
-case, where a request waits for the others ahead of it). Multi-client rows pool every client's
+case, where a request waits for the others ahead of it). ``--control`` adds one client alone at
+``--client-rate`` between them: on this machine a client that wakes every 10 ms finds its caches
+and the idle CPUs cold, so its round trips are slower than at 1 kHz whatever the server does; the
+ten clients compare with that row. Multi-client rows pool every client's
 round trips; a second table gives each client's own median and p99. The server's resident size
 is read from /proc after the first second and at the end of the single-client run. CPU time a
 request (user and system, all threads, from /proc and ``time.process_time``) is given for the
@@ -257,6 +260,14 @@ def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[
         single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid,
                               measure_rss=True)  # fmt: skip
         rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", single, f"{load} .. {_load()}")]
+        if args.control:
+            # One client alone at the multi-client rate: what that rate costs by itself (a
+            # process that wakes every 10 ms finds its caches and the idle CPUs cold).
+            load = _load()
+            alone = _run_clients(endpoint, points, args.client_rate, args.duration, 1, False,
+                                 process.pid)  # fmt: skip
+            mode = f"1 x {args.client_rate:g} Hz alone{label}"
+            rows.append(_row(planner, mode, alone, f"{load} .. {_load()}"))
         load = _load()
         runs = _run_clients(endpoint, points, args.client_rate, args.duration, args.clients,
                             args.phase == "together", process.pid)  # fmt: skip
@@ -283,6 +294,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--phase", choices=("staggered", "together"), default="staggered",
         help="clients' ticks evenly offset (default), or all at the same instant",
+    )  # fmt: skip
+    parser.add_argument(
+        "--control", action="store_true",
+        help="also one client alone at --client-rate (the rate's own cost, without the others)",
     )  # fmt: skip
     parser.add_argument("--planners", default="pahf,pahf-refine", help="comma-separated")
     parser.add_argument(
