@@ -16,11 +16,12 @@ zmq = pytest.importorskip("zmq", reason="pyzmq is not installed")
 
 from contiplan.errors import InvalidInputError, ServingError  # noqa: E402
 from contiplan.io import read_result  # noqa: E402
+from contiplan.kinematics.robot import BUILTIN_ROBOTS  # noqa: E402
 from contiplan.paths.path import Path  # noqa: E402
 from contiplan.planners.registry import make_planner  # noqa: E402
 from contiplan.scenarios import SIM3_PATHS  # noqa: E402
 from contiplan.serving import Client, CurveKeys, Server, Session  # noqa: E402
-from contiplan.serving.protocol import MAX_TARGETS_PER_REQUEST, state_reply  # noqa: E402
+from contiplan.serving.protocol import MAX_TARGETS_PER_REQUEST  # noqa: E402
 from contiplan.serving.server import check_bind, is_loopback_endpoint, serve_in_thread  # noqa: E402
 
 LOCAL = "tcp://127.0.0.1:*"
@@ -154,51 +155,45 @@ def test_oversized_messages_are_dropped_and_others_served(server):
 
 def test_a_long_step_many_does_not_hold_other_clients():
     """While a step_many of 10,000 path points (the cap) is served (in slices), another
-    client's requests are answered; the long reply then has every step, as a session given the
-    points offline gives them; a request the same (DEALER) client sent meanwhile is answered
-    after it."""
-    # The server is a thread of this process: each of the other client's round trips waits for
-    # the GIL (a switch interval, 5 ms). pahf-refine's 10,000 steps (the cap) take about a second,
-    # many times five round trips, and the other client connects first, so that the race is
-    # not against a connection's set-up.
-    server, thread = _start(planner="pahf-refine")
+    client's requests are answered: its five round trips all end before the long reply comes;
+    the long reply then has every step, as a session given the points offline gives them; a
+    request the same (DEALER) client sent meanwhile is answered after it, in order."""
+    # `contiplan serve` in a process of its own: a server thread of this process would make
+    # every round trip wait for the interpreter lock behind the long request's slices.
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
+         "pahf-refine", "--bind", LOCAL],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
     try:
-        other = _req(server.endpoint)
-        assert _ask(other, b'{"op": "state"}')["ok"]
+        endpoint = process.stdout.readline().split()[3]
+        other = _req(endpoint)
+        assert _ask(other, b'{"op": "reset"}', timeout_ms=60_000)["ok"]  # compiled, connected
         angle = np.linspace(0.0, 1200.0 * np.pi, MAX_TARGETS_PER_REQUEST)
         targets = np.column_stack([5 * np.sin(angle), 5 * np.cos(angle) - 5, 168 + 0 * angle])
         targets = np.round(targets, 3)
         dealer = zmq.Context.instance().socket(zmq.DEALER)
         dealer.setsockopt(zmq.LINGER, 0)
-        dealer.setsockopt(zmq.IDENTITY, b"long")
-        dealer.connect(server.endpoint)
+        dealer.connect(endpoint)
         dealer.send(json.dumps({"op": "step_many", "targets": targets.tolist(), "id": 1}).encode())
         dealer.send(b'{"op": "state", "id": 2}')
-        deadline = time.monotonic() + 60
-        while b"long" not in server.clients or server.clients[b"long"].session.steps == 0:
-            assert time.monotonic() < deadline, "the step_many did not start"
-            time.sleep(0.001)
         for k in range(1, 6):
-            assert (
-                _ask(other, json.dumps({"op": "step", "target": [0, 0, 170 + k]}).encode())["step"]
-                == k
-            )
-        assert server.clients[b"long"].session.steps < len(targets)  # answered meanwhile
-        assert dealer.poll(60_000)
+            reply = _ask(other, json.dumps({"op": "step", "target": [0, 0, 170 + k]}).encode())
+            assert reply["step"] == k
+        assert not dealer.poll(0)  # the long request is still being served
+        assert dealer.poll(120_000)
         reply = json.loads(dealer.recv())
         assert reply["ok"] and reply["id"] == 1 and len(reply["steps"]) == len(targets)
-        offline = Session(server._session_options["robot"], "pahf-refine").step_many(targets)
+        offline = Session(BUILTIN_ROBOTS["sim3"], "pahf-refine").step_many(targets)
         assert np.array_equal([s["config"] for s in reply["steps"]], [s.config for s in offline])
         assert [s["step"] for s in reply["steps"]] == list(range(1, len(targets) + 1))
         assert dealer.poll(10_000)
-        assert json.loads(dealer.recv()) == {**_respond_state(server, b"long"), "id": 2}
+        state = json.loads(dealer.recv())
+        assert state["ok"] and state["id"] == 2 and state["step"] == len(targets)
     finally:
-        server.stop()
-        thread.join(10)
-
-
-def _respond_state(server, identity: bytes) -> dict:
-    return {"ok": True, **state_reply(server.clients[identity].session)}
+        process.kill()
+        process.wait(30)
 
 
 def test_a_dealer_client_and_multipart_messages():
