@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -32,6 +33,18 @@ trimesh = pytest.importorskip("trimesh")
 def export_sphere(path, radius=10.0, subdivisions=2):
     trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius).export(path)
     return path
+
+
+@contextlib.contextmanager
+def fails_if_it_blocks(seconds: int = 20):
+    """Fail the test if the block takes more than ``seconds`` (a read blocked on a FIFO)."""
+    previous = signal.signal(signal.SIGALRM, lambda *_: pytest.fail("reading the FIFO blocked"))
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture
@@ -100,13 +113,8 @@ def test_a_fifo_in_the_cache_place_is_neither_read_nor_replaced(tmp_path, count_
     stl = export_sphere(tmp_path / "ball.stl")
     where = cache_path(stl)
     os.mkfifo(where)
-    previous = signal.signal(signal.SIGALRM, lambda *_: pytest.fail("reading the FIFO blocked"))
-    signal.alarm(20)
-    try:
+    with fails_if_it_blocks():
         mesh = load_mesh(stl)
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
     assert len(count_builds) == 1 and stat.S_ISFIFO(os.lstat(where).st_mode)
     assert point_distances(Scene((mesh,)), np.zeros((1, 3)))[0][0] < -9.0
 

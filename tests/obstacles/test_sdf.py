@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import stat
 
 import numpy as np
@@ -22,7 +21,7 @@ from contiplan.obstacles import sdf as sdf_module
 from contiplan.obstacles.clearance import CLEARANCE_SAMPLES
 from contiplan.obstacles.sdf import MAX_SDF_NODES, build_grid, error_bound, sdf_cache_path
 from tests.obstacles.test_bvh import brute_force, bumpy_sphere, query_points
-from tests.obstacles.test_mesh_cache import PATH3, beside_path3, export_sphere
+from tests.obstacles.test_mesh_cache import PATH3, beside_path3, export_sphere, fails_if_it_blocks
 
 trimesh = pytest.importorskip("trimesh")
 
@@ -282,13 +281,8 @@ def test_fifo_or_folder_in_the_grid_cache_place(tmp_path, count_grid_builds):
     stl = export_sphere(tmp_path / "ball.stl")
     where = sdf_cache_path(stl)
     os.mkfifo(where)
-    previous = signal.signal(signal.SIGALRM, lambda *_: pytest.fail("reading the FIFO blocked"))
-    signal.alarm(20)
-    try:
+    with fails_if_it_blocks():
         mesh = load_mesh(stl, sdf_spacing=1.0)
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
     assert count_grid_builds == [1.0] and stat.S_ISFIFO(os.lstat(where).st_mode)
     assert point_distances(Scene((mesh,)), np.zeros((1, 3)))[0][0] < -9.0
     where.unlink()
