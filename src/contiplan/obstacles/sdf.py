@@ -125,6 +125,17 @@ def grid_layout(
     return step, width, origin, (counts[0], counts[1], counts[2])
 
 
+def _mesh_layout(
+    index: MeshIndex, signed: bool, spacing: object, band: object, what: str
+) -> tuple[float, float, np.ndarray, tuple[int, int, int]]:
+    """:func:`grid_layout` over the box of the mesh of ``index`` (its tree's root), refusing
+    (SceneError) an open mesh that is ``signed``."""
+    if signed and not index.closed:
+        raise SceneError(f"{what}: a sampled distance grid needs a closed solid or a thin shell")
+    root = index.arrays.nodes[0]
+    return grid_layout(root[:3], root[3:6], spacing, band, what)
+
+
 @njit(cache=True, parallel=True)
 def _sample_kernel(bvh, signed, origin, spacing, band, values):
     """Fill ``values`` (nx, ny, nz) with the signed distance clamped to ``[-band, band]``, one
@@ -165,10 +176,7 @@ def build_grid(index: MeshIndex, signed: bool, spacing: object, band: object,
         SceneError: Bad ``spacing`` or ``band`` (see :func:`grid_layout`), or an open mesh
             that is ``signed``.
     """
-    if signed and not index.closed:
-        raise SceneError(f"{what}: a sampled distance grid needs a closed solid or a thin shell")
-    root = index.arrays.nodes[0]
-    step, width, origin, shape = grid_layout(root[:3], root[3:6], spacing, band, what)
+    step, width, origin, shape = _mesh_layout(index, signed, spacing, band, what)
     values = np.empty(shape, np.float32)
     exact = np.empty(shape)  # float64 first: the float32 rounding is then exactly the cast's
     _sample_kernel(kernel_arrays(index.arrays), bool(signed), origin, step, width, exact)
@@ -260,7 +268,7 @@ def read_cached_grid(path: str | Path, key: str, origin: np.ndarray,
             raise FileFormatError("made for other bytes or options")
 
     try:
-        arrays, metadata = read_npz(path, "mesh index cache", check)
+        arrays, metadata = read_npz(path, "distance grid cache", check)
     except FileFormatError:
         return None
     values = np.ascontiguousarray(arrays["values"])
@@ -290,10 +298,7 @@ def cached_grid(index: MeshIndex, signed: bool, spacing: object, band: object, w
     """The mesh's grid from the cache ``where`` when written for ``mesh_key`` (the mesh index's
     key: file content and options) and these ``spacing``, ``band`` and sign, else built (and
     cached there when ``where`` is given and writable)."""
-    if signed and not index.closed:
-        raise SceneError(f"{what}: a sampled distance grid needs a closed solid or a thin shell")
-    root = index.arrays.nodes[0]
-    step, width, origin, shape = grid_layout(root[:3], root[3:6], spacing, band, what)
+    step, width, origin, shape = _mesh_layout(index, signed, spacing, band, what)
     key = f"{mesh_key} sdf={SDF_VERSION} spacing={step!r} band={width!r} signed={bool(signed)}"
     if where is not None:
         values = read_cached_grid(where, key, origin, shape)
