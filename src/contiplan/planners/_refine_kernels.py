@@ -50,7 +50,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
@@ -63,14 +62,8 @@ from contiplan.kinematics.curvature import (
 from contiplan.kinematics.pcc import forward_kinematics_kernel
 from contiplan.paths.polyline import Polyline
 from contiplan.planners._clock import monotonic_s
-from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
+from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel, refine_jit
 from contiplan.planners.objective import BEND_LEVER_MM, StepReference
-
-# Every kernel here is compiled with numpy's error model: a float division by zero would give
-# inf or NaN instead of raising (none occurs: each divisor is checked or bounded away from 0).
-# Without a division's zero test and its exception path, which holds the arrays in scope, numba
-# prunes most reference counting of the small kernels (docs/pahf_refine.md); same results.
-_kernel = njit(cache=True, error_model="numpy")
 
 # What :func:`minimax_iteration_kernel` did: stopped (no further iteration can help), rejected
 # its step (the iterate is unchanged) or accepted it (the scratch iterate holds the new one).
@@ -334,7 +327,7 @@ structref.define_proxy(
 )  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def new_iterate(n, m):
     """Zeroed :class:`Iterate` for n segments, m samples a segment."""
     total = n * (m - 1)
@@ -346,7 +339,7 @@ def new_iterate(n, m):
     )  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def new_minimax_scratch(n, total):
     """:class:`MinimaxScratch` for n segments and up to ``total`` samples."""
     p = 3 * (n - 1)
@@ -362,13 +355,13 @@ def new_minimax_scratch(n, total):
     )  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def new_search(n):
     """A :class:`Search` for n segments (reset by :func:`start_search` before use)."""
     return Search(_LAMBDA_START, 0.0, np.inf, np.zeros(3 * (n - 1)), False, False, 0, 0)
 
 
-@_kernel
+@refine_jit
 def start_search(search, best, tau):
     """Reset ``search`` to a start whose maximum is ``best`` (mm), at temperature ``tau``."""
     search.lam = _LAMBDA_START
@@ -380,7 +373,7 @@ def start_search(search, best, tau):
     search.evals = 0
 
 
-@_kernel
+@refine_jit
 def new_workspace(n, m, m_inner):
     """:class:`Workspace` for n segments, ``m`` and ``m_inner`` samples a segment."""
     return Workspace(
@@ -391,7 +384,7 @@ def new_workspace(n, m, m_inner):
     )  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def new_refine_work(limits, options, vertices, centers, radii, hints, inner_hints, joints,
                     frames):  # fmt: skip
     """:class:`RefineWork` around a planner's arrays (which it shares, not copies)."""
@@ -401,7 +394,7 @@ def new_refine_work(limits, options, vertices, centers, radii, hints, inner_hint
                       frames, workspace)  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def copy_iterate_kernel(source, target):
     """Copy one :class:`Iterate` into another of the same sizes."""
     target.x[:] = source.x
@@ -422,7 +415,7 @@ def copy_iterate_kernel(source, target):
 # --- small dense algebra ----------------------------------------------------------------------
 
 
-@_kernel
+@refine_jit
 def inverse_spd_kernel(matrix, size, out, low):
     """Inverse of a small symmetric positive definite ``matrix[:size, :size]`` into
     ``out[:size, :size]``; ``low`` (at least (size, size)) is scratch.
@@ -457,7 +450,7 @@ def inverse_spd_kernel(matrix, size, out, low):
     return True
 
 
-@_kernel
+@refine_jit
 def inverse3_kernel(a, out):
     """Inverse of a 3x3 matrix into ``out`` by cofactors; returns the determinant."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
@@ -479,7 +472,7 @@ def inverse3_kernel(a, out):
     return det
 
 
-@_kernel
+@refine_jit
 def solve_dense_kernel(matrix, rhs, size, out):
     """Solve ``matrix[:size, :size] @ out[:size] = rhs[:size]`` by Gaussian elimination with
     partial pivoting (``matrix`` and ``rhs`` are overwritten). Returns False when singular."""
@@ -508,7 +501,7 @@ def solve_dense_kernel(matrix, rhs, size, out):
     return True
 
 
-@_kernel
+@refine_jit
 def positions_kernel(q, m, world_r, world_o, samples):
     """Backbone samples (n (m-1), 3): per segment at arc fractions ``j/(m-1)``, j = 1..m-1.
 
@@ -538,7 +531,7 @@ def positions_kernel(q, m, world_r, world_o, samples):
                 )  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def sample_jacobian_kernel(it, m, s, out):
     """Jacobian (3, 3n) of sample ``s`` (numbered as in :func:`positions_kernel`) of iterate
     ``it`` w.r.t. its ``q``, from its frames and partials; later segments' columns are zero."""
@@ -588,13 +581,13 @@ def sample_jacobian_kernel(it, m, s, out):
         w0, w1, w2 = n0, n1, n2
 
 
-@_kernel
+@refine_jit
 def chain_iterate_kernel(it):
     """Frames and partials of iterate ``it`` from its ``q`` (:func:`chain_kernel`)."""
     chain_kernel(it.q, it.local_r, it.local_p, it.local_dr, it.local_dp, it.world_r, it.world_o)
 
 
-@_kernel
+@refine_jit
 def reduced_to_config_kernel(x, config, limits):
     """Clamp ``x`` (3(n-1),) to the ``limits`` in place and write it into ``config`` (3n,).
 
@@ -622,7 +615,7 @@ def reduced_to_config_kernel(x, config, limits):
         config[2 * n + i] = theta
 
 
-@_kernel
+@refine_jit
 def config_to_reduced_kernel(config, x):
     """``x`` (3(n-1),) of the first n-1 segments of ``config`` (3n,)."""
     n = config.shape[0] // 3
@@ -633,7 +626,7 @@ def config_to_reduced_kernel(config, x):
         x[2 * k + i] = config[2 * n + i] * np.sin(config[n + i])
 
 
-@_kernel
+@refine_jit
 def config_to_curvature_kernel(config, q):
     """``q = [L.., kx.., ky..]`` (3n,) of ``config`` (3n,)."""
     n = config.shape[0] // 3
@@ -643,7 +636,7 @@ def config_to_curvature_kernel(config, q):
         q[2 * n + i] = config[2 * n + i] * np.sin(config[n + i])
 
 
-@_kernel
+@refine_jit
 def max_kernel(values, count):
     """``values[:count].max()`` (count >= 1; NaN if one is NaN), without the array method's
     call and its empty-array exception (whose path keeps reference counts)."""
@@ -659,7 +652,7 @@ def max_kernel(values, count):
     return top
 
 
-@_kernel
+@refine_jit
 def smooth_max_kernel(d, count, tau, weights):
     """Log-sum-exp maximum of ``d[:count]`` at ``tau`` (mm); softmax weights into
     ``weights[:count]``."""
@@ -673,7 +666,7 @@ def smooth_max_kernel(d, count, tau, weights):
     return top + tau * np.log(total)
 
 
-@_kernel
+@refine_jit
 def restore_tip_kernel(it, target, limits, m, steps):
     """Put the tip of iterate ``it`` on ``target`` from its ``q`` when a limit kept it off.
 
@@ -732,7 +725,7 @@ def restore_tip_kernel(it, target, limits, m, steps):
     return False
 
 
-@_kernel
+@refine_jit
 def evaluate_kernel(it, target, limits, m, track):
     """Set the iterate ``it`` to its ``x`` (clamped): tip arc, frames, samples, local distances
     to ``track`` (``Gamma_k``, a :class:`~contiplan.planners.objective.StepReference`).
@@ -778,14 +771,14 @@ def evaluate_kernel(it, target, limits, m, track):
     return True
 
 
-@_kernel
+@refine_jit
 def inner_max(it):
     """Largest local-search distance of iterate ``it`` (mm)."""
     dist2 = it.dist2
     return np.sqrt(max_kernel(dist2, dist2.shape[0]))
 
 
-@_kernel
+@refine_jit
 def exact_max(it, track):
     """Exact largest distance of iterate ``it``'s samples to ``track`` (mm), from its local
     search values (corrected in place, :func:`exact_max_kernel`)."""
@@ -794,7 +787,7 @@ def exact_max(it, track):
                                     it.residuals))  # fmt: skip
 
 
-@_kernel
+@refine_jit
 def refine_begin_kernel(it, target, limits, m, track, options, search):
     """Start a refine at the warm start held in ``it.config``: its exact ``d_k``, ``search``.
 
@@ -829,7 +822,7 @@ def refine_begin_kernel(it, target, limits, m, track, options, search):
     return warm, restored
 
 
-@_kernel
+@refine_jit
 def simplex_qp_kernel(quad, lin, count, weights, scratch):
     """Minimise ``0.5 w^T quad w - lin^T w`` over the simplex (w >= 0, sum w = 1), exactly.
 
@@ -913,7 +906,7 @@ def simplex_qp_kernel(quad, lin, count, weights, scratch):
             weights[leaving] = 0.0
 
 
-@_kernel
+@refine_jit
 def minimax_step_kernel(gradients, values, count, size, inverse_map, step, weights, scratch):
     """The minimax step ``argmin_s max_j (values_j + gradients_j . s) + 0.5 s^T B s``.
 
@@ -946,7 +939,7 @@ def minimax_step_kernel(gradients, values, count, size, inverse_map, step, weigh
         step[a] = value
 
 
-@_kernel
+@refine_jit
 def minimax_iteration_kernel(it, trial, search, target, limits, m, track, options, scratch):
     """One damped SQP iteration on the maximum of the sample distances from iterate ``it``.
 
@@ -1144,7 +1137,7 @@ class Clock(NamedTuple):
     budget: float
 
 
-@_kernel
+@refine_jit
 def iterate_kernel(it, trial, search, target, limits, m, track, options, scratch, limit, clock):
     """Up to ``limit`` iterations of :func:`minimax_iteration_kernel`, each only if one as long
     as ``clock.longest`` still fits the budget; returns ``(it, trial, clock)``: the current
@@ -1165,7 +1158,7 @@ def iterate_kernel(it, trial, search, target, limits, m, track, options, scratch
     return it, trial, Clock(clock.start, mark, longest, clock.reserve, clock.budget)
 
 
-@_kernel
+@refine_jit
 def refine_finish_kernel(it, warm_config, warm_hints, search, warm, full, target, limits, m,
                          track):  # fmt: skip
     """Leave in ``it.config`` the best iterate of ``search`` if its exact ``d_k`` beats the
@@ -1185,7 +1178,7 @@ def refine_finish_kernel(it, warm_config, warm_hints, search, warm, full, target
     return warm
 
 
-@_kernel
+@refine_jit
 def previous_start_kernel(previous, index, advance, trial, it, search, target, limits, m_inner,
                           track):  # fmt: skip
     """Try the previous shape as the iterations' start, its last arc refitted to ``Q_k``.
@@ -1208,7 +1201,7 @@ def previous_start_kernel(previous, index, advance, trial, it, search, target, l
             copy_iterate_kernel(trial, it)
 
 
-@_kernel
+@refine_jit
 def explore_direction_count(n):
     """Length directions of the explore starts of an n-segment robot
     (:func:`explore_move_kernel`): each of the first n-1 lengths up and down, and each pair of
@@ -1217,7 +1210,7 @@ def explore_direction_count(n):
     return 2 * k + k * (k - 1)
 
 
-@_kernel
+@refine_jit
 def explore_move_kernel(x, direction, fraction, length_min, length_max):
     """Move the lengths of ``x`` (3(n-1),) along explore direction ``direction``.
 
@@ -1245,7 +1238,7 @@ def explore_move_kernel(x, direction, fraction, length_min, length_max):
         x[second] -= sign * delta
 
 
-@_kernel
+@refine_jit
 def explore_setup_kernel(previous, schedule, it, ws, target, limits, m_inner, track, options):
     """The explore start: the best of ``options.explore_starts`` moves of the previous shape's
     lengths, into ``ws.other`` and ``ws.explore``.
@@ -1292,7 +1285,7 @@ def explore_setup_kernel(previous, schedule, it, ws, target, limits, m_inner, tr
     return other, ready
 
 
-@_kernel
+@refine_jit
 def explore_merge_kernel(other, it, explore, main):
     """Take the explore start's iterate ``other`` into ``it`` when the ``explore`` search's best
     inner maximum beats the ``main`` one's; returns whether it did."""
@@ -1307,7 +1300,7 @@ def explore_merge_kernel(other, it, explore, main):
     return False
 
 
-@_kernel
+@refine_jit
 def refine_setup_kernel(ws, config, previous, target, limits, track, options, hints,
                         inner_hints, iterations):  # fmt: skip
     """The start of a refine step: exact ``d_k`` of the warm start ``config`` and the starts.
@@ -1362,7 +1355,7 @@ def refine_setup_kernel(ws, config, previous, target, limits, track, options, hi
     return warm, restored, ready
 
 
-@_kernel
+@refine_jit
 def refine_fine_kernel(full, ws, target, limits, track, options):
     """Move the best inner iterate into ``full`` (the metric's samples) for the fine
     iterations; returns whether they can run.
@@ -1383,7 +1376,7 @@ def refine_fine_kernel(full, ws, target, limits, track, options):
     return True
 
 
-@_kernel
+@refine_jit
 def refine_step_kernel(work, config, previous, target, count, explore, iterations, budget_s):
     """Refine the warm start ``config`` (3n,) in place: up to ``iterations`` main iterations,
     the explore start's, then the fine ones, within ``budget_s`` (s, ``np.inf``: no limit).

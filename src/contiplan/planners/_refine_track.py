@@ -27,9 +27,12 @@ from contiplan.paths.polyline import (
     segment_residual_kernel,
 )
 
-# numpy's error model, as in :mod:`contiplan.planners._refine_kernels`: no zero test on a
-# division (each divisor here is checked), the same results.
-_kernel = njit(cache=True, error_model="numpy")
+# Every pahf-refine kernel (here and in :mod:`contiplan.planners._refine_kernels`) is compiled
+# with numpy's error model: a float division by zero would give inf or NaN instead of raising
+# (none occurs: each divisor is checked or bounded away from 0). Without a division's zero test
+# and its exception path, which holds the arrays in scope, numba prunes most reference counting
+# of the small kernels (docs/pahf_refine.md); same results.
+refine_jit = njit(cache=True, error_model="numpy")
 
 # The family's edge test compiled inline into the local search's loops (a plain call there made
 # the whole pahf-refine step 7 % slower; the function itself is the same).
@@ -39,7 +42,7 @@ _edge_test = njit(cache=True, inline="always", error_model="numpy")(segment_resi
 _WINDOW = 1
 
 
-@_kernel
+@refine_jit
 def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
     """Nearest point of each sample (S, 3) on ``vertices[:count]`` by local search from ``hints``.
 
@@ -99,7 +102,7 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         residuals[s, 2] = rz
 
 
-@_kernel
+@refine_jit
 def exact_max_kernel(samples, line, count, hints, dist2, residuals):
     """Exact ``max_s dist(samples[s], Gamma)^2`` from local-search values ``dist2`` (S,).
 

@@ -41,8 +41,8 @@ from contiplan.planners._refine_track import GrowingTrack
 from contiplan.planners.base import PlannerInputs, StepResult
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.options import check_integer, check_nonnegative, check_positive
-from contiplan.planners.outcome import Outcome, step_outcome
-from contiplan.planners.pahf import DEFAULT_IV, PAHF
+from contiplan.planners.outcome import step_outcome
+from contiplan.planners.pahf import _OK, DEFAULT_IV, PAHF, _new_tuple
 from contiplan.planners.registry import register
 
 DEFAULT_ITERATIONS = 2
@@ -54,9 +54,6 @@ DEFAULT_FINE_ITERATIONS = 1
 DEFAULT_EXPLORE_FRACTION = 0.25
 DEFAULT_EXPLORE_ITERATIONS = 4
 DEFAULT_EXPLORE_STARTS = 1
-
-_new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__ (0.1-0.2 us)
-_OK = Outcome.OK
 
 
 @register
