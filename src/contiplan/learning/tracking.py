@@ -128,17 +128,73 @@ def _sample_kernel(config, joints, frames, m, i, j, cp, sp):
 
 
 @njit(cache=True)
-def body_running_max_kernel(state, m, track, count, worst2):
-    """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body in ``state`` from ``Gamma_k``.
+def _small_angle_kernel(alpha):
+    """``(1 - cos(alpha), sin(alpha))`` by their Taylor series, for ``0 <= alpha <= pi / 19``.
+
+    Six terms each: the first term left out is below 1e-19 of the value there, far below the
+    rounding of the sum (a bound's accuracy, not an exact value: docs/polyline.md).
+    """
+    a2 = alpha * alpha
+    cosine = 0.5 * a2 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (
+        1.0 - a2 / 90.0 * (1.0 - a2 / 132.0)))))  # fmt: skip
+    sine = alpha * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (
+        1.0 - a2 / 72.0 * (1.0 - a2 / 110.0)))))  # fmt: skip
+    return cosine, sine
+
+
+@njit(cache=True)
+def segment_axes_kernel(config, joints, frames, i, m):
+    """Axes of segment ``i``'s circle for the cheap positions ``P_i + (1 - cos j alpha) a +
+    sin(j alpha) b`` of its samples ``j`` (``alpha = theta / (m - 1)``, mm).
+
+    ``a`` is the radius times the bending direction ``R_i (cos phi, sin phi, 0)``, ``b`` the
+    radius times ``R_i z``. Up to ``theta = pi`` the direction is the chord ``P_{i+1} - P_i``
+    less its part along ``R_i z`` and ``1 - cos alpha``, ``sin alpha`` are series: no
+    trigonometry (docs/polyline.md bounds the error); beyond, or for a chord of zero, cosines
+    and sines. Only for ``theta > 0`` (a straight segment has no circle).
+
+    Returns:
+        ``(ax, ay, az, bx, by, bz, v1, s1)``: ``a``, ``b`` (mm) and ``1 - cos alpha``,
+        ``sin alpha``.
+    """
+    n = config.shape[0] // 3
+    length, theta = config[i], config[2 * n + i]
+    radius = length / theta
+    zx, zy, zz = frames[i, 0, 2], frames[i, 1, 2], frames[i, 2, 2]
+    bx, by, bz = radius * zx, radius * zy, radius * zz
+    ux, uy, uz = 0.0, 0.0, 0.0
+    if theta <= np.pi:
+        cx = joints[i + 1, 0] - joints[i, 0]
+        cy = joints[i + 1, 1] - joints[i, 1]
+        cz = joints[i + 1, 2] - joints[i, 2]
+        along = cx * zx + cy * zy + cz * zz
+        ux, uy, uz = cx - along * zx, cy - along * zy, cz - along * zz
+    norm2 = ux * ux + uy * uy + uz * uz
+    if norm2 > 0.0:
+        scale = radius / np.sqrt(norm2)
+        v1, s1 = _small_angle_kernel(theta / (m - 1))
+        return scale * ux, scale * uy, scale * uz, bx, by, bz, v1, s1
+    phi = config[n + i]
+    cp, sp = np.cos(phi), np.sin(phi)
+    ax = radius * (frames[i, 0, 0] * cp + frames[i, 0, 1] * sp)
+    ay = radius * (frames[i, 1, 0] * cp + frames[i, 1, 1] * sp)
+    az = radius * (frames[i, 2, 0] * cp + frames[i, 2, 1] * sp)
+    half = np.sin(0.5 * theta / (m - 1))
+    return ax, ay, az, bx, by, bz, 2.0 * half * half, np.sin(theta / (m - 1))
+
+
+@njit(cache=True)
+def body_running_max_kernel(state, k, m, track, count, worst2):
+    """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body of step ``k`` from ``Gamma_k``.
 
     ``Gamma_k`` is ``track.line.vertices[:count]``; the body is sampled as
     :func:`contiplan.kinematics.pcc.backbone_kernel` does (``m`` samples a segment, the same
-    arithmetic on the frames PAHF left in ``state``). A first pass bounds the samples with cheap
-    positions and edge tests and skips those the arc-length bound settles (module docstring; the
-    base sample lies on ``Gamma_k``); the others are then taken exactly, largest bound first,
-    until no bound left exceeds the maximum.
+    arithmetic on the frames PAHF left in ``state``'s history row ``k``). A first pass bounds
+    the samples with cheap positions and edge tests and skips those the arc-length bound
+    settles (module docstring; the base sample lies on ``Gamma_k``); the others are then taken
+    exactly, largest bound first, until no bound left exceeds the maximum.
     """
-    config, joints, frames = state.config, state.joints, state.frames
+    config, joints, frames = state.config_history[k], state.joint_history[k], state.frame_history[k]
     bounds, samples = state.candidate_bounds, state.candidate_samples
     line, edges = track.line, track.edges
     n = config.shape[0] // 3
@@ -151,21 +207,19 @@ def body_running_max_kernel(state, m, track, count, worst2):
     shift = 0.0  # track arc length of its foot less its body arc length, mm
     found = 0
     for i in range(n):
-        length, phi, theta = config[i], config[n + i], config[2 * n + i]
-        cp, sp = np.cos(phi), np.sin(phi)
-        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only:
-        # P_i + vj a + sj b with a = radius R_i (cos phi, sin phi, 0) and b = radius R_i z.
-        alpha = theta / (m - 1)
-        radius = length / theta if theta > 0.0 else 0.0
-        half = np.sin(0.5 * alpha)
-        v1, s1 = 2.0 * half * half, np.sin(alpha)
-        ox, oy, oz = joints[i, 0], joints[i, 1], joints[i, 2]
-        ax = radius * (frames[i, 0, 0] * cp + frames[i, 0, 1] * sp)
-        ay = radius * (frames[i, 1, 0] * cp + frames[i, 1, 1] * sp)
-        az = radius * (frames[i, 2, 0] * cp + frames[i, 2, 1] * sp)
-        bx, by, bz = radius * frames[i, 0, 2], radius * frames[i, 1, 2], radius * frames[i, 2, 2]
-        vj, sj = 0.0, 0.0
+        length, theta = config[i], config[2 * n + i]
         spacing = length / (m - 1)  # arc length between samples, mm
+        if arc0 + length <= reach:  # the whole segment is settled
+            arc0 += length
+            continue
+        # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
+        ox, oy, oz = joints[i, 0], joints[i, 1], joints[i, 2]
+        if theta > 0.0:
+            ax, ay, az, bx, by, bz, v1, s1 = segment_axes_kernel(config, joints, frames, i, m)
+        else:  # unit axis for the straight case; a, v1, s1 unused
+            ax, ay, az, v1, s1 = 0.0, 0.0, 0.0, 0.0, 0.0
+            bx, by, bz = frames[i, 0, 2], frames[i, 1, 2], frames[i, 2, 2]
+        vj, sj = 0.0, 0.0
         # A settled sample nearer than this also settles the next one: worth its square root.
         skip = cover - spacing
         skip2 = skip * skip if skip > 0.0 else -1.0
@@ -173,19 +227,20 @@ def body_running_max_kernel(state, m, track, count, worst2):
         j = 0
         while j < m - 1:
             j += 1
-            arc = arc0 + spacing * j
+            arc_j = spacing * j
+            arc = arc0 + arc_j
             if arc <= reach:
                 # straight to the first sample past reach (arc lengths are for bounds only)
                 if spacing > 0.0:
                     j = max(j, min(m - 1, int((reach - arc0) / spacing)))
                 continue
-            while done < j:
-                vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
-                done += 1
             if theta > 0.0:
+                while done < j:
+                    vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
+                    done += 1
                 px, py, pz = ox + vj * ax + sj * bx, oy + vj * ay + sj * by, oz + vj * az + sj * bz
-            else:
-                px, py, pz = _sample_kernel(config, joints, frames, m, i, j, cp, sp)
+            else:  # straight along R_i z
+                px, py, pz = ox + arc_j * bx, oy + arc_j * by, oz + arc_j * bz
             # The body lies along the track: its foot is about as far along as the last one's.
             rough2, edge, foot = edge_at_arc_kernel(px, py, pz, edges, count, edge,
                                                     arc + shift)  # fmt: skip
@@ -252,10 +307,7 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
     # samples of the other steps without an exact search.
     worst2 = 0.0
     for k in range(steps - 1, -1, -1):
-        config[:] = configs[k]
-        joints[:] = joint_history[k]
-        frames[:] = frame_history[k]
-        worst2 = body_running_max_kernel(state, m, track, track.initial_count + k + 1,
+        worst2 = body_running_max_kernel(state, k, m, track, track.initial_count + k + 1,
                                          worst2)  # fmt: skip
     return np.sqrt(worst2)
 
