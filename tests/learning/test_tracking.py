@@ -6,15 +6,27 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from contiplan.errors import PlannerError
+from contiplan.kinematics.pcc import backbone_points, forward_kinematics_kernel
 from contiplan.learning.grid import IVGrid, mirror_permutation
 from contiplan.learning.sampling import sample_paths
-from contiplan.learning.tracking import grid_errors, path_error
+from contiplan.learning.tracking import (
+    _SERIES_ALPHA,
+    COVER_MARGIN_MM,
+    STRAIGHT_MM,
+    _small_angle_kernel,
+    grid_errors,
+    path_error,
+    segment_axes_kernel,
+)
 from contiplan.metrics import deviations
 from contiplan.paths.path import Path
 from contiplan.planners.pahf import PAHF
 from contiplan.scenarios import SIM3_PATHS, TABLE2_IVS
+from tests.conftest import configs
 
 
 def _reference(robot, path, iv) -> float:
@@ -93,3 +105,37 @@ def test_a_bad_iv_row_anywhere_in_the_grid_is_refused(sim3, bad):
     ivs = np.array([[1.0, 0.0, 0.0]] * 5 + [bad] + [[2.0, 1.0, 0.5]])
     with pytest.raises(PlannerError):
         grid_errors(sim3, Path.from_pcc(sim3, SIM3_PATHS["Path1"]), ivs)
+
+
+@settings(max_examples=200, deadline=None)
+@given(configs(theta_max=2 * math.pi), st.sampled_from([2, 3, 20]))
+def test_cheap_positions_are_the_backbone_samples_to_round_off(config, m):
+    """The bound's positions (segment_axes_kernel's circle axes, angle addition of its series'
+    1 - cos, sin alpha) agree with backbone_kernel's samples to far below COVER_MARGIN_MM, for
+    every bend up to 2 pi (chord direction up to pi, cosines beyond) and nearly straight ones."""
+    n = len(config) // 3
+    joints, frames = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
+    forward_kinematics_kernel(config, joints, frames)
+    exact = backbone_points(config, m).reshape(n, m, 3)
+    for i in range(n):
+        spacing = config[i] / (m - 1)
+        if config[i] * config[2 * n + i] <= STRAIGHT_MM:  # straight positions along R_i z
+            for j in range(1, m):
+                cheap = joints[i] + spacing * j * frames[i, :, 2]
+                assert np.abs(cheap - exact[i, j]).max() <= COVER_MARGIN_MM / 100
+            continue
+        ax, ay, az, bx, by, bz, v1, s1 = segment_axes_kernel(config, joints, frames, i, m)
+        vj, sj = 0.0, 0.0
+        for j in range(1, m):
+            vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
+            cheap = joints[i] + vj * np.array([ax, ay, az]) + sj * np.array([bx, by, bz])
+            assert np.abs(cheap - exact[i, j]).max() <= COVER_MARGIN_MM / 100
+
+
+@given(st.floats(0.0, _SERIES_ALPHA))
+def test_small_angle_series_are_cosine_and_sine_to_the_last_bits(alpha):
+    """1 - cos and sin of the sample angle by series: within 4 ulp of 2 sin^2(a/2) and sin a."""
+    cosine, sine = _small_angle_kernel(alpha)
+    half = math.sin(0.5 * alpha)
+    assert abs(cosine - 2.0 * half * half) <= 4 * math.ulp(cosine)
+    assert abs(sine - math.sin(alpha)) <= 4 * math.ulp(sine)

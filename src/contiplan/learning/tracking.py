@@ -57,6 +57,13 @@ TIP_TOLERANCE_MM = Planner.tip_tolerance_mm
 # ~1e-12 mm on bodies of a few hundred mm, so the exact metric would not count it either.
 COVER_MARGIN_MM = 1e-9
 
+# A segment with length * theta (mm rad) below this gets straight cheap positions, which are off
+# by at most half of it (and its circle's radius could overflow).
+STRAIGHT_MM = 1e-12
+
+# Largest sample angle (rad) of the cheap positions' series: theta = pi on 20 samples.
+_SERIES_ALPHA = np.pi / 19
+
 
 class PathTrack(NamedTuple):
     """A path and the track ``Gamma_p`` its runs are measured against.
@@ -129,7 +136,7 @@ def _sample_kernel(config, joints, frames, m, i, j, cp, sp):
 
 @njit(cache=True)
 def _small_angle_kernel(alpha):
-    """``(1 - cos(alpha), sin(alpha))`` by their Taylor series, for ``0 <= alpha <= pi / 19``.
+    """``(1 - cos(alpha), sin(alpha))`` by Taylor series, for ``0 <= alpha <= _SERIES_ALPHA``.
 
     Six terms each: the first term left out is below 1e-19 of the value there, far below the
     rounding of the sum (a bound's accuracy, not an exact value: docs/polyline.md).
@@ -149,9 +156,10 @@ def segment_axes_kernel(config, joints, frames, i, m):
 
     ``a`` is the radius times the bending direction ``R_i (cos phi, sin phi, 0)``, ``b`` the
     radius times ``R_i z``. Up to ``theta = pi`` the direction is the chord ``P_{i+1} - P_i``
-    less its part along ``R_i z`` and ``1 - cos alpha``, ``sin alpha`` are series: no
-    trigonometry (docs/polyline.md bounds the error); beyond, or for a chord of zero, cosines
-    and sines. Only for ``theta > 0`` (a straight segment has no circle).
+    less its part along ``R_i z`` (beyond, or for a chord of zero, from ``phi``'s cosine and
+    sine); up to ``alpha = pi / 19`` (20 samples, ``theta <= pi``) ``1 - cos alpha`` and
+    ``sin alpha`` are series: no trigonometry on the dataset's runs (docs/polyline.md bounds the
+    error). Only for ``length * theta > STRAIGHT_MM`` (the others are placed straight).
 
     Returns:
         ``(ax, ay, az, bx, by, bz, v1, s1)``: ``a``, ``b`` (mm) and ``1 - cos alpha``,
@@ -160,6 +168,12 @@ def segment_axes_kernel(config, joints, frames, i, m):
     n = config.shape[0] // 3
     length, theta = config[i], config[2 * n + i]
     radius = length / theta
+    alpha = theta / (m - 1)
+    if alpha <= _SERIES_ALPHA:
+        v1, s1 = _small_angle_kernel(alpha)
+    else:
+        half = np.sin(0.5 * alpha)
+        v1, s1 = 2.0 * half * half, np.sin(alpha)
     zx, zy, zz = frames[i, 0, 2], frames[i, 1, 2], frames[i, 2, 2]
     bx, by, bz = radius * zx, radius * zy, radius * zz
     ux, uy, uz = 0.0, 0.0, 0.0
@@ -172,15 +186,12 @@ def segment_axes_kernel(config, joints, frames, i, m):
     norm2 = ux * ux + uy * uy + uz * uz
     if norm2 > 0.0:
         scale = radius / np.sqrt(norm2)
-        v1, s1 = _small_angle_kernel(theta / (m - 1))
         return scale * ux, scale * uy, scale * uz, bx, by, bz, v1, s1
-    phi = config[n + i]
-    cp, sp = np.cos(phi), np.sin(phi)
+    cp, sp = np.cos(config[n + i]), np.sin(config[n + i])
     ax = radius * (frames[i, 0, 0] * cp + frames[i, 0, 1] * sp)
     ay = radius * (frames[i, 1, 0] * cp + frames[i, 1, 1] * sp)
     az = radius * (frames[i, 2, 0] * cp + frames[i, 2, 1] * sp)
-    half = np.sin(0.5 * theta / (m - 1))
-    return ax, ay, az, bx, by, bz, 2.0 * half * half, np.sin(theta / (m - 1))
+    return ax, ay, az, bx, by, bz, v1, s1
 
 
 @njit(cache=True)
@@ -214,9 +225,10 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
             continue
         # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
         ox, oy, oz = joints[i, 0], joints[i, 1], joints[i, 2]
-        if theta > 0.0:
+        curved = length * theta > STRAIGHT_MM
+        if curved:
             ax, ay, az, bx, by, bz, v1, s1 = segment_axes_kernel(config, joints, frames, i, m)
-        else:  # unit axis for the straight case; a, v1, s1 unused
+        else:  # unit axis for the straight positions; a, v1, s1 unused
             ax, ay, az, v1, s1 = 0.0, 0.0, 0.0, 0.0, 0.0
             bx, by, bz = frames[i, 0, 2], frames[i, 1, 2], frames[i, 2, 2]
         vj, sj = 0.0, 0.0
@@ -234,7 +246,7 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
                 if spacing > 0.0:
                     j = max(j, min(m - 1, int((reach - arc0) / spacing)))
                 continue
-            if theta > 0.0:
+            if curved:
                 while done < j:
                     vj, sj = vj + v1 - vj * v1 + sj * s1, sj + s1 - sj * v1 - vj * s1
                     done += 1
@@ -248,8 +260,8 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
                 shift = foot - arc
             else:
                 rough2, edge = edge_window_kernel(px, py, pz, edges, count, edge - 1)
-                if rough2 > cover2:
-                    bounds[found] = rough2
+                if not rough2 <= cover2:  # NaN too: taken exactly
+                    bounds[found] = np.inf if np.isnan(rough2) else rough2
                     samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
                     found += 1
                     continue
