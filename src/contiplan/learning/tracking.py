@@ -12,7 +12,8 @@ bit of the result (it is the largest of the squared distances that exceed ``w``,
 exactly as :mod:`contiplan.metrics` does):
 
 - a backbone sample nearer than ``w`` to some edge of ``Gamma_k`` cannot raise the maximum;
-  bounds come from cheap positions (angle addition) and cheap edge tests (the edge at the
+  bounds come from cheap positions (angle addition; the bending direction from the chord and
+  series for the small sample angle, no trigonometry) and cheap edge tests (the edge at the
   sample's expected arc length along the track, else a few edges from the last one), accurate
   to ~1e-13 mm and trusted only with a margin of :data:`COVER_MARGIN_MM`;
 - the body is a curve parametrised by arc length, so two samples ``a`` mm apart along it are at
