@@ -22,6 +22,12 @@ import numpy as np
 from contiplan.errors import ContiplanError, InvalidInputError
 from contiplan.serving.session import Session, SessionStep, check_targets
 
+try:
+    from msgspec.json import Decoder as _FastDecoder
+    from msgspec.json import encode as _fast_encode
+except ImportError:  # pragma: no cover - msgspec comes with the serve extra
+    _FastDecoder = _fast_encode = None
+
 # Largest request accepted, bytes; the socket drops a larger one (and disconnects its sender).
 MAX_MESSAGE_BYTES = 1 << 20
 # Most path points one step_many request may take (it holds the server for that long).
@@ -53,6 +59,22 @@ def _no_constants(name: str) -> float:
 
 # Made once: json.loads with an option builds a decoder at every call.
 _DECODER = json.JSONDecoder(parse_constant=_no_constants)
+# msgspec's decoder, several times faster, decodes what json decodes to the same objects and
+# refuses the rest (NaN, infinities, numbers out of a float's range, lone surrogates, ...);
+# json then decodes what it refused, as before.
+_fast_decode = None if _FastDecoder is None else _FastDecoder().decode
+
+
+def _slow_decode(payload: bytes) -> Any:
+    """``payload`` decoded by json, with a ProtocolError for what json refuses."""
+    try:
+        return _DECODER.decode(payload.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ProtocolError("a request is a JSON object in UTF-8") from None
+    except json.JSONDecodeError as exc:
+        raise ProtocolError(f"malformed JSON: {exc.msg} at character {exc.pos}") from None
+    except RecursionError:
+        raise ProtocolError("malformed JSON: nested too deeply") from None
 
 
 def decode_request(payload: bytes) -> dict[str, Any]:
@@ -63,14 +85,13 @@ def decode_request(payload: bytes) -> dict[str, Any]:
     """
     if len(payload) > MAX_MESSAGE_BYTES:
         raise ProtocolError(f"a request is at most {MAX_MESSAGE_BYTES} bytes")
-    try:
-        request = _DECODER.decode(payload.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ProtocolError("a request is a JSON object in UTF-8") from None
-    except json.JSONDecodeError as exc:
-        raise ProtocolError(f"malformed JSON: {exc.msg} at character {exc.pos}") from None
-    except RecursionError:
-        raise ProtocolError("malformed JSON: nested too deeply") from None
+    if _fast_decode is not None:
+        try:
+            request = _fast_decode(payload)
+        except Exception:
+            request = _slow_decode(payload)  # for json's verdict and its message
+    else:  # pragma: no cover - msgspec comes with the serve extra
+        request = _slow_decode(payload)
     if not isinstance(request, dict):
         raise ProtocolError('a request is a JSON object such as {"op": "state"}')
     op = request.get("op")
@@ -188,19 +209,18 @@ def ok_reply(fields: bytes, ident: object = None) -> bytes:
     """``{"ok": true, FIELDS}`` (and the request's id), as :func:`encode_reply` writes it;
     ``fields`` are encoded object members (``b'"a": 1, "b": 2'``, or empty; see
     :func:`encode_members`)."""
-    tail = b"}" if ident is None else b', "id": ' + json.dumps(ident).encode("utf-8") + b"}"
+    if ident is None:
+        tail = b"}"
+    elif type(ident) is int:  # what json.dumps writes, without its encoder's set-up
+        tail = b', "id": %d}' % ident
+    else:
+        tail = b', "id": ' + json.dumps(ident).encode("utf-8") + b"}"
     return b'{"ok": true' + (b", " + fields if fields else b"") + tail
 
 
 def encode_members(reply: dict[str, Any]) -> bytes:
     """The members of an object as :func:`encode_reply` writes them (without the braces)."""
     return encode_reply(reply)[1:-1]
-
-
-try:
-    from msgspec.json import encode as _fast_encode
-except ImportError:  # pragma: no cover - msgspec comes with the serve extra
-    _fast_encode = None
 
 
 def _float_list(values: list[float]) -> bytes:

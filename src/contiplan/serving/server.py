@@ -16,7 +16,6 @@ in the given folder. A server that allows remote clients writes recordings only 
 
 from __future__ import annotations
 
-import contextlib
 import ipaddress
 import math
 import os
@@ -442,19 +441,27 @@ class Server:
             self.ready.set()
             if announce is not None:
                 announce(self.endpoint)
-            poller = zmq.Poller()
-            poller.register(socket, zmq.POLLIN)
+            # a blocking receive waits at most poll_ms, so a stop is seen that soon
+            socket.setsockopt(zmq.RCVTIMEO, poll_ms)
             next_expiry = time.monotonic() + 1.0
             busy_until = 0.0
             while not self._stopping.is_set():
-                # within the busy-poll window after a request, and while a step_many is being
-                # served, poll without sleeping
-                busy = self._jobs or time.monotonic() < busy_until
-                if poller.poll(0 if busy else poll_ms):
-                    self._drain(socket, zmq)
-                    busy_until = time.monotonic() + self.busy_poll_s
-                if self._jobs:
-                    self._advance(socket, zmq)
+                if self._jobs or time.monotonic() < busy_until:
+                    # within the busy-poll window after a request, and while a step_many is
+                    # being served, look for requests without sleeping
+                    if socket.get(zmq.EVENTS) & zmq.POLLIN:
+                        self._drain(socket, zmq)
+                        busy_until = time.monotonic() + self.busy_poll_s
+                    if self._jobs:
+                        self._advance(socket, zmq)
+                else:
+                    try:
+                        self._request(socket, zmq, 0)
+                    except zmq.Again:
+                        pass  # poll_ms without a request
+                    else:
+                        self._drain(socket, zmq)
+                        busy_until = time.monotonic() + self.busy_poll_s
                 if time.monotonic() >= next_expiry:
                     self.expire()
                     next_expiry = time.monotonic() + min(1.0, self.idle_timeout_s / 4)
@@ -470,31 +477,40 @@ class Server:
 
     def _drain(self, socket: Any, zmq: Any) -> None:
         """Answer every request waiting on the socket (or queue it behind its client's job)."""
-        while not self._stopping.is_set():
-            try:
-                frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
-            except zmq.Again:
-                return
-            identity, rest = frames[0], frames[1:]
-            # A REQ client puts an empty delimiter frame first; a DEALER client need not.
-            envelope = [identity, b""] if len(rest) >= 2 and rest[0] == b"" else [identity]
-            body = rest[len(envelope) - 1 :]
-            if len(body) != 1:
-                error = ProtocolError("a request is one JSON object in one frame")
+        while not self._stopping.is_set() and socket.get(zmq.EVENTS) & zmq.POLLIN:
+            self._request(socket, zmq, zmq.NOBLOCK)
+
+    def _request(self, socket: Any, zmq: Any, flags: int) -> None:
+        """Receive one request (zmq.Again when none comes) and answer it, or queue it behind
+        its client's job. The frames are read one by one: ``recv_multipart`` asks the socket
+        for one more frame than there is."""
+        identity = socket.recv(flags)
+        first = socket.recv()
+        # A REQ client puts an empty delimiter frame first; a DEALER client need not.
+        if not socket.get(zmq.RCVMORE):
+            envelope, body = [identity], [first]
+        else:
+            envelope, body = ([identity, b""], []) if first == b"" else ([identity], [first])
+            while True:
+                body.append(socket.recv())
+                if not socket.get(zmq.RCVMORE):
+                    break
+        if len(body) != 1:
+            error = ProtocolError("a request is one JSON object in one frame")
+            self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
+            return
+        client = self.clients.get(identity)
+        if client is not None and client.job is not None:
+            if len(client.backlog) < MAX_WAITING_REQUESTS:
+                client.backlog.append((envelope, body[0]))
+            else:
+                error = InvalidInputError(
+                    f"more than {MAX_WAITING_REQUESTS} requests sent while a step_many is "
+                    "served: this one is refused"
+                )
                 self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
-                continue
-            client = self.clients.get(identity)
-            if client is not None and client.job is not None:
-                if len(client.backlog) < MAX_WAITING_REQUESTS:
-                    client.backlog.append((envelope, body[0]))
-                else:
-                    error = InvalidInputError(
-                        f"more than {MAX_WAITING_REQUESTS} requests sent while a step_many is "
-                        "served: this one is refused"
-                    )
-                    self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
-                continue
-            self._take(socket, zmq, identity, envelope, body[0])
+            return
+        self._take(socket, zmq, identity, envelope, body[0])
 
     def _take(self, socket: Any, zmq: Any, identity: bytes, envelope: list[bytes],
               payload: bytes) -> None:  # fmt: skip
@@ -534,9 +550,15 @@ class Server:
             self._take(socket, zmq, identity, envelope, payload)
 
     def _send(self, socket: Any, zmq: Any, envelope: list[bytes], payload: bytes) -> None:
-        # A client whose queue is full (it stopped reading) loses this reply.
-        with contextlib.suppress(zmq.Again):
-            socket.send_multipart([*envelope, payload], zmq.NOBLOCK)
+        # A client whose queue is full (it stopped reading) loses this reply (the router drops
+        # it whole). Frame by frame: send_multipart checks each frame's type in Python first.
+        more = zmq.SNDMORE | zmq.NOBLOCK
+        try:
+            for frame in envelope:
+                socket.send(frame, more)
+            socket.send(payload, zmq.NOBLOCK)
+        except zmq.Again:
+            pass
 
     def serve_until_signalled(self, announce: Any = None) -> None:
         """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""

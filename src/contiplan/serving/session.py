@@ -84,7 +84,9 @@ def _tip(config: np.ndarray) -> np.ndarray:
 
 
 class _Track:
-    """``Gamma_k`` growing one vertex a step, with the exact deviation of a body from it."""
+    """``Gamma_k`` with the exact deviation of a body from it; it takes the session's path
+    points when a deviation is asked for (a planner that measures ``d_k`` itself, as
+    pahf-refine does, never has the session grow a track of its own)."""
 
     def __init__(self, initial_config: np.ndarray, samples_per_segment: int) -> None:
         from contiplan.planners._refine_track import GrowingTrack
@@ -93,19 +95,21 @@ class _Track:
         n = initial_config.shape[0] // 3
         count = n * samples_per_segment
         self.samples_per_segment = samples_per_segment
+        self.taken = 0  # path points in the track
         self.samples = np.empty((count, 3))
         self.hints = np.zeros(count, dtype=np.int64)
         self.dist2 = np.empty(count)
         self.residuals = np.empty((count, 3))
 
-    def append(self, point: np.ndarray) -> None:
-        self.track.append(point)
-
-    def deviation(self, config: np.ndarray) -> float:
-        """``d_k`` (mm) of ``config`` (3n,) from the track so far (exact, as the metric)."""
+    def deviation(self, config: np.ndarray, points: list[np.ndarray]) -> float:
+        """``d_k`` (mm) of ``config`` (3n,) from the track through ``points``, the path points
+        (3,) so far, mm (exact, as the metric)."""
         from contiplan.planners._refine_track import exact_max_kernel, local_nearest_kernel
 
         track = self.track
+        for point in points[self.taken :]:
+            track.append(point)
+        self.taken = len(points)
         backbone_kernel(config, self.samples_per_segment, self.samples)
         local_nearest_kernel(self.samples, track.vertices, track.count, self.hints, self.dist2,
                              self.residuals)  # fmt: skip
@@ -195,7 +199,7 @@ class Session:
         self.reset()
         joints, frames = forward_kinematics(self.planner.config_)
         step = self.step(joints[-1] + self.step_mm * frames[-1][:, 2])
-        self._track.deviation(step.config)  # measured here also when the planner gave it
+        self._track.deviation(step.config, self._points)  # also when the planner gave it
 
     def reset(self, config: object = None) -> None:
         """Start again from ``config`` (3n,), default ``C_init``; forgets every step.
@@ -285,15 +289,14 @@ class Session:
         elapsed = clock() - began
         config = np.array(result.config, dtype=float)
         outcome, limits = step_outcome(result)
-        self._track.append(point)
+        self._points.append(point)
         forward_kinematics_kernel(config, self._joints, self._frames)
         tip = self._joints[-1]
         tip_error = math.hypot(tip[0] - point[0], tip[1] - point[1], tip[2] - point[2])
         # the planner's exact d_k, when it measured one (pahf-refine), is the metric's already
         deviation = result.deviation_mm
         if not math.isfinite(deviation):
-            deviation = self._track.deviation(config)
-        self._points.append(point)
+            deviation = self._track.deviation(config, self._points)
         self._configs.append(config)
         self._tip_errors.append(tip_error)
         self._deviations.append(deviation)
