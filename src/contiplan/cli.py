@@ -357,7 +357,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         **_session_options(args), bind=args.bind, idle_timeout_s=args.idle_timeout,
         allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
         target_period_s=args.target_period, busy_poll_s=args.busy_poll_ms / 1000.0,
-        record_dir=args.record_dir,
+        record_dir=args.record_dir, realtime_priority=args.realtime_priority,
     )  # fmt: skip
 
     def announce(endpoint: str) -> None:
@@ -548,6 +548,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument(
         "--busy-poll-ms", type=float, default=0.0,
         help="after each request, poll without sleeping this long (ms): lower latency, a busy core",
+    )  # fmt: skip
+    serve.add_argument(
+        "--realtime-priority", type=int, metavar="N",
+        help="serve at SCHED_FIFO priority N (1-99; root or CAP_SYS_NICE): a shorter tail on a "
+        "loaded machine, but the server's work then preempts ordinary processes",
     )  # fmt: skip
     serve.set_defaults(func=_cmd_serve)
 

@@ -11,7 +11,9 @@ import pytest
 from contiplan.planners.outcome import Outcome, SegmentLimit
 from contiplan.serving import protocol
 from contiplan.serving.protocol import (
+    ProtocolError,
     StepEncoder,
+    decode_request,
     encode_members,
     encode_reply,
     ok_reply,
@@ -82,10 +84,49 @@ def test_step_encoder_without_msgspec_is_the_reference(monkeypatch):
     assert StepEncoder(("a",)).encode(step) == encode_reply(step_reply(step, ("a",)))
 
 
-@pytest.mark.parametrize("ident", [None, 7, "a", 'q"uote', "x" * 64])
+@pytest.mark.parametrize("ident", [None, 7, -3, 10**30, "a", 'q"uote', "x" * 64])
 def test_ok_reply_is_what_json_dumps_writes(ident):
     for fields in ({}, {"closed": True}, {"steps": [{"step": 1}, {"step": 2}]}):
         reply = {"ok": True, **fields}
         if ident is not None:
             reply["id"] = ident
         assert ok_reply(encode_members(fields), ident) == json.dumps(reply).encode()
+
+
+def _decoded(payload: bytes) -> object:
+    """What decode_request makes of ``payload``: the request, or the error's type and line."""
+    try:
+        return decode_request(payload)
+    except ProtocolError as exc:
+        return type(exc), str(exc)
+
+
+EDGES = [
+    b'{"op": "step", "target": [1.5, -2, 3e2], "id": 12}', b'{"op":"state","op":"reset"}',
+    b'{"op": "step", "target": [1e400, 0, 0]}', b'{"op": "step", "target": [NaN, 0, 0]}',
+    b'{"op": "step", "target": [-Infinity, 0, 0]}', b'{"op": "state", "id": "\\ud800"}',
+    b'{"op": "state", "id": "\\ud83d\\ude00"}', b'{"op": "state", "id": "a\x01"}',
+    b'\xef\xbb\xbf{"op": "state"}', b'{"op": "state"} x', b'[1,]', b'01', b'\xff', b"",
+    b'{"op": "state", "id": ' + b"9" * 5000 + b"}", b'{"op": "state", "id": ' + b"9" * 40 + b"}",
+    b'{"op": "step", "target": [' + b"9" * 400 + b", 0, 0]}", b"[" * 100_000,
+    b' \t\n{"op": "state"}\r\n', b'{"op": "record", "out": "\\u0000"}', b"1.0e-400",
+]  # fmt: skip
+
+
+def test_fast_decoding_gives_what_json_gives(monkeypatch):
+    """msgspec decodes a request to the same object (or the same error line) as json alone:
+    edge cases of numbers, strings and nesting, then random JSON-like and random bytes."""
+    rng = np.random.default_rng(7)
+    alphabet = [*b'{}[]",:.-+eE0123456789 truefalsnul\\x\n"', 0xFF, 0xC3, 0xA9, 0x01]
+    payloads = EDGES + [
+        bytes(rng.choice(alphabet, size=int(rng.integers(1, 40))).tolist()) for _ in range(3000)
+    ] + [rng.bytes(int(rng.integers(1, 40))) for _ in range(1000)] + [
+        json.dumps({"op": "step", "target": rng.normal(size=3).tolist(), "id": k}).encode()
+        for k in range(200)
+    ]  # fmt: skip
+    fast = [_decoded(payload) for payload in payloads]
+    monkeypatch.setattr(protocol, "_fast_decode", None)
+    slow = [_decoded(payload) for payload in payloads]
+    for payload, a, b in zip(payloads, fast, slow, strict=True):
+        assert repr(a) == repr(b), payload[:80]  # repr: NaN == NaN, -0.0 apart from 0.0
+    assert sum(isinstance(answer, dict) for answer in slow) > 200

@@ -22,7 +22,12 @@ from contiplan.planners.registry import make_planner  # noqa: E402
 from contiplan.scenarios import SIM3_PATHS  # noqa: E402
 from contiplan.serving import Client, CurveKeys, Server, Session  # noqa: E402
 from contiplan.serving.protocol import MAX_TARGETS_PER_REQUEST  # noqa: E402
-from contiplan.serving.server import check_bind, is_loopback_endpoint, serve_in_thread  # noqa: E402
+from contiplan.serving.server import (  # noqa: E402
+    check_bind,
+    is_loopback_endpoint,
+    realtime,
+    serve_in_thread,
+)
 
 LOCAL = "tcp://127.0.0.1:*"
 
@@ -437,6 +442,10 @@ def test_setpoints_over_the_socket():
          "busy poll"),
         (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--record-dir", "/no/such"],
          "record folder /no/such does not exist"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--realtime-priority", "0"],
+         "real-time priority is an integer from 1 to 99"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*",
+          "--realtime-priority", "100"], "real-time priority is an integer from 1 to 99"),
         (["view", "--live"], "needs --robot"),
         (["view"], "needs result file"),
         (["view", "--live", "--robot", "sim3", "r.json"], "no result files"),
@@ -449,3 +458,53 @@ def test_cli_refuses_bad_serving_options(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def _io_threads() -> set[int]:
+    """The ids of this process's ZeroMQ I/O threads."""
+    found = set()
+    for tid in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{tid}/comm") as comm:
+            if comm.read().startswith("ZMQbg/IO"):
+                found.add(int(tid))
+    return found
+
+
+def _fifo_permitted() -> bool:
+    try:
+        with realtime(1):
+            return True
+    except InvalidInputError:
+        return False
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling only")
+def test_a_realtime_server_serves_at_its_priority_and_leaves_it_behind():
+    """With realtime_priority the serving thread and ZeroMQ's I/O thread run SCHED_FIFO at that
+    priority while it serves, and the thread's scheduling is as before afterwards; where the
+    system does not permit it, the server refuses to start with one line."""
+    if not _fifo_permitted():
+        server = Server("sim3", "pahf", bind=LOCAL, realtime_priority=3)
+        with pytest.raises(InvalidInputError, match="not permitted"):
+            serve_in_thread(server)
+        return
+    zmq.Context.instance().socket(zmq.REQ).close()  # the test's own I/O thread, made now
+    others = _io_threads()
+    server, thread = _start(realtime_priority=3)
+    try:
+        socket = _req(server.endpoint)
+        assert _ask(socket, b'{"op": "state"}')["ok"]
+        served = [thread.native_id, *(_io_threads() - others)]
+        assert len(served) == 2
+        for tid in served:
+            assert os.sched_getscheduler(tid) == os.SCHED_FIFO
+            assert os.sched_getparam(tid).sched_priority == 3
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER  # this thread was not touched
+        socket.close(linger=0)
+    finally:
+        server.stop()
+        thread.join(10)
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    with realtime(2):
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before

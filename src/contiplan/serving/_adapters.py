@@ -14,11 +14,16 @@ import numpy as np
 from contiplan.kinematics.robot import Robot
 from contiplan.planners.outcome import Outcome, SegmentLimit, segment_limits
 
+_OUTCOMES = {int(outcome): outcome for outcome in Outcome}
+
 
 def step_outcome(result: Any) -> tuple[Outcome, tuple[SegmentLimit, ...]]:
     """``(outcome, limits)`` of a planner's ``StepResult``: the limits that kept the tip off
     the point, empty unless the outcome is LIMIT."""
-    outcome = Outcome(result.outcome)
+    try:
+        outcome = _OUTCOMES[result.outcome]  # a dict look-up: Outcome(value) is an enum call
+    except KeyError:
+        outcome = Outcome(result.outcome)  # a ValueError for an unknown outcome
     if outcome != Outcome.LIMIT:
         return outcome, ()
     return outcome, tuple(segment_limits(result.limit_flags))

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import ContiplanError, InvalidInputError
+from contiplan.planners.outcome import Outcome
 from contiplan.serving.session import Session, SessionStep, check_targets
 
 try:
@@ -75,6 +76,8 @@ def _slow_decode(payload: bytes) -> Any:
         raise ProtocolError(f"malformed JSON: {exc.msg} at character {exc.pos}") from None
     except RecursionError:
         raise ProtocolError("malformed JSON: nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than int() takes
+        raise ProtocolError(f"malformed JSON: {exc}") from None
 
 
 def decode_request(payload: bytes) -> dict[str, Any]:
@@ -90,7 +93,7 @@ def decode_request(payload: bytes) -> dict[str, Any]:
             request = _fast_decode(payload)
         except Exception:
             request = _slow_decode(payload)  # for json's verdict and its message
-    else:  # pragma: no cover - msgspec comes with the serve extra
+    else:
         request = _slow_decode(payload)
     if not isinstance(request, dict):
         raise ProtocolError('a request is a JSON object such as {"op": "state"}')
@@ -228,6 +231,10 @@ def _float_list(values: list[float]) -> bytes:
     return _fast_encode(values).replace(b",", b", ")
 
 
+# An outcome's JSON spelling (an enum member's name is looked up by a descriptor each time).
+_OUTCOME_NAMES = {outcome: outcome.name.lower().encode("ascii") for outcome in Outcome}
+
+
 class StepEncoder:
     """Writes step objects for a session's actuator names (their JSON keys made once).
 
@@ -265,7 +272,7 @@ class StepEncoder:
             b', "deviation_mm": ', number(step.deviation_mm),
             b', "clearance_mm": ', number(step.clearance_mm),
             b', "actuators": ', actuators,
-            b', "outcome": "', step.outcome.name.lower().encode("ascii"),
+            b', "outcome": "', _OUTCOME_NAMES[step.outcome],
             b'", ', rare,
         ))  # fmt: skip
 

@@ -331,11 +331,8 @@ class Session:
             from contiplan.obstacles.clearance import body_clearance
 
             clearance = float(body_clearance(self.robot, config, self.scene))
-        return SessionStep(
-            step=len(self._points), target=point, config=config,
-            actuators=positions, tip_error_mm=tip_error, deviation_mm=deviation,
-            clearance_mm=clearance, outcome=outcome, limits=limits, outside_limits=outside,
-        )  # fmt: skip
+        return SessionStep(len(self._points), point, config, positions, tip_error, deviation,
+                           clearance, outcome, limits, outside)  # fmt: skip
 
     def _blockage(self, point: np.ndarray) -> dict[str, Any] | None:
         """The record of ``point`` refused, if the tip's body there would touch an obstacle (as
@@ -467,13 +464,10 @@ class Session:
 
 def _check_point(value: object) -> np.ndarray:
     """Three finite numbers (not booleans) as an array (3,)."""
-    if (
-        type(value) is list  # the fast path: a list of floats, as JSON decodes a point
-        and len(value) == 3
-        and all(type(v) is float for v in value)
-        and math.isfinite(value[0] + value[1] + value[2])
-    ):
-        return np.array(value)
+    if type(value) is list and len(value) == 3:  # the fast path: floats, as JSON decodes them
+        x, y, z = value
+        if type(x) is float and type(y) is float and type(z) is float and math.isfinite(x + y + z):
+            return np.array(value)
     if (
         not isinstance(value, list | tuple | np.ndarray)
         or len(value) != 3
