@@ -16,7 +16,9 @@ server sees evenly spaced requests, as from controllers running on their own clo
 case, where a request waits for the others ahead of it). ``--control`` adds one client alone at
 ``--client-rate`` between them: on this machine a client that wakes every 10 ms finds its caches
 and the idle CPUs cold, so its round trips are slower than at 1 kHz whatever the server does; the
-ten clients compare with that row. Multi-client rows pool every client's
+ten clients compare with that row. ``--realtime-priority N`` runs the server
+(``serve --realtime-priority N``) and every client at SCHED_FIFO priority N, as real-time
+controllers would run (root or CAP_SYS_NICE). Multi-client rows pool every client's
 round trips; a second table gives each client's own median and p99. The server's resident size
 is read from /proc after the first second and at the end of the single-client run. CPU time a
 request (user and system, all threads, from /proc and ``time.process_time``) is given for the
@@ -68,9 +70,12 @@ def _load() -> str:
 
 
 def _client(endpoint: str, points: list, rate: float, duration: float, phase_s: float,
-            ready, start_at, results) -> None:  # fmt: skip
+            realtime: int | None, ready, start_at, results) -> None:  # fmt: skip
     """A client process: waits for the common start, then a step every 1/rate s, offset by
-    ``phase_s``; puts its round trips and counts on ``results``."""
+    ``phase_s``; puts its round trips and counts on ``results``. With ``realtime``, it runs
+    at that SCHED_FIFO priority, its ZeroMQ I/O thread too, as a real-time controller would."""
+    if realtime is not None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
     import zmq
 
     context = zmq.Context()
@@ -138,7 +143,7 @@ def _client(endpoint: str, points: list, rate: float, duration: float, phase_s: 
 
 def _run_clients(
     endpoint: str, points: np.ndarray, rate: float, duration: float, clients: int,
-    together: bool, server_pid: int, measure_rss: bool = False,
+    together: bool, server_pid: int, measure_rss: bool = False, realtime: int | None = None,
 ) -> list[dict]:  # fmt: skip
     """``clients`` client processes at ``rate`` each; their results, the server's CPU time over
     the run (in the first result), and with ``measure_rss`` its resident size after the first
@@ -147,7 +152,7 @@ def _run_clients(
     ready, start_at, results = spawn.Semaphore(0), spawn.Value("d", 0.0), spawn.Queue()
     targets = points.tolist()
     offsets = [0.0 if together else i / (clients * rate) for i in range(clients)]
-    shared = (ready, start_at, results)
+    shared = (realtime, ready, start_at, results)
     processes = [
         spawn.Process(target=_client, args=(endpoint, targets, rate, duration, offset, *shared))
         for offset in offsets
@@ -248,29 +253,33 @@ def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]
 def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[list, list]:
     """One client at ``args.rate``, then ``args.clients`` at once, against a served process;
     the rows, and the multi-client run's per-client rows."""
+    realtime = args.realtime_priority
     process = subprocess.Popen(
         [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
-         planner, "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", busy_ms],
+         planner, "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", busy_ms,
+         *([] if realtime is None else ["--realtime-priority", str(realtime)])],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
+    label += "" if realtime is None else f", real-time {realtime}"
+    more = {"realtime": realtime}
     try:
         endpoint = process.stdout.readline().split()[3]
         load = _load()
         single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid,
-                              measure_rss=True)  # fmt: skip
+                              measure_rss=True, **more)  # fmt: skip
         rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", single, f"{load} .. {_load()}")]
         if args.control:
             # One client alone at the multi-client rate: what that rate costs by itself (a
             # process that wakes every 10 ms finds its caches and the idle CPUs cold).
             load = _load()
             alone = _run_clients(endpoint, points, args.client_rate, args.duration, 1, False,
-                                 process.pid)  # fmt: skip
+                                 process.pid, **more)  # fmt: skip
             mode = f"1 x {args.client_rate:g} Hz alone{label}"
             rows.append(_row(planner, mode, alone, f"{load} .. {_load()}"))
         load = _load()
         runs = _run_clients(endpoint, points, args.client_rate, args.duration, args.clients,
-                            args.phase == "together", process.pid)  # fmt: skip
+                            args.phase == "together", process.pid, **more)  # fmt: skip
         mode = f"{args.clients} x {args.client_rate:g} Hz, {args.phase}{label}"
         rows.append(_row(planner, mode, runs, f"{load} .. {_load()}"))
         per_client = [
@@ -303,6 +312,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--busy-poll-ms", default="0", help="server --busy-poll-ms values, comma-separated (0)"
     )
+    parser.add_argument(
+        "--realtime-priority", type=int, metavar="N",
+        help="run the server (serve --realtime-priority N) and the clients at SCHED_FIFO "
+        "priority N (root or CAP_SYS_NICE)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
 
     from contiplan.experiments.tables import markdown_table
