@@ -530,13 +530,16 @@ class Server:
 
     def _drain(self, socket: Any, zmq: Any) -> None:
         """Answer every request waiting on the socket (or queue it behind its client's job)."""
-        while not self._stopping.is_set() and socket.get(zmq.EVENTS) & zmq.POLLIN:
-            self._request(socket, zmq, zmq.NOBLOCK)
+        try:
+            while not self._stopping.is_set() and socket.get(zmq.EVENTS) & zmq.POLLIN:
+                self._request(socket, zmq, zmq.NOBLOCK)
+        except zmq.Again:
+            pass  # none after all
 
     def _request(self, socket: Any, zmq: Any, flags: int) -> None:
         """Receive one request (zmq.Again when none comes) and answer it, or queue it behind
-        its client's job. The frames are read one by one: ``recv_multipart`` asks the socket
-        for one more frame than there is."""
+        its client's job. The frames are read one by one (``recv_multipart`` asks after every
+        frame whether another follows; after a ROUTER's identity frame one always does)."""
         identity = socket.recv(flags)
         first = socket.recv()
         # A REQ client puts an empty delimiter frame first; a DEALER client need not.
