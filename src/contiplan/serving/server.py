@@ -231,6 +231,47 @@ class _Job:
 MAX_BUSY_POLL_S = 1.0
 
 
+def check_realtime_priority(priority: object) -> int | None:
+    """``priority`` if it is None or a SCHED_FIFO priority this system has (1..99 on Linux);
+    else InvalidInputError."""
+    if priority is None:
+        return None
+    if not hasattr(os, "sched_setscheduler"):
+        raise InvalidInputError("a real-time priority needs Linux (sched_setscheduler)")
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if isinstance(priority, bool) or not isinstance(priority, int) or not low <= priority <= high:
+        raise InvalidInputError(
+            f"the real-time priority is an integer from {low} to {high}, got {priority!r:.40}"
+        )
+    return priority
+
+
+@contextlib.contextmanager
+def realtime(priority: int | None) -> Any:
+    """The calling thread, and the threads it starts meanwhile (ZeroMQ's), at SCHED_FIFO
+    ``priority`` (none when None); its scheduling as before afterwards.
+
+    Raises:
+        InvalidInputError: The system does not permit it (root or CAP_SYS_NICE, or an
+            RLIMIT_RTPRIO of at least ``priority``, is needed).
+    """
+    if priority is None:
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        raise InvalidInputError(
+            f"real-time priority {priority} not permitted ({exc.strerror}): it needs root, "
+            "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority"
+        ) from None
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, policy, param)
+
+
 class Server:
     """The steering server.
 
@@ -256,6 +297,11 @@ class Server:
         record_dir: A folder: ``record`` then takes names relative to it and writes nowhere
             else. Without it a loopback server writes where ``out`` says, and one that allows
             remote clients refuses ``record``.
+        realtime_priority: Serve at this SCHED_FIFO priority (1-99; Linux, root or
+            CAP_SYS_NICE), the serving thread and ZeroMQ's I/O thread: a request then takes a
+            core from any ordinary process at once, which cuts the round trip's tail on a
+            loaded machine; but the server, busy-polling or planning a long ``step_many``,
+            then holds that core from them too (docs/serving.md#latency). Default None.
 
     Attributes:
         endpoint: The bound endpoint, once serving.
@@ -278,8 +324,10 @@ class Server:
         target_period_s: float | None = None,
         busy_poll_s: float = 0.0,
         record_dir: str | os.PathLike | None = None,
+        realtime_priority: int | None = None,
     ) -> None:
         self.bind = check_bind(bind, allow_remote, curve)
+        self.realtime_priority = check_realtime_priority(realtime_priority)
         self.allow_remote = allow_remote
         self.record_dir = None if record_dir is None else check_record_dir(record_dir)
         if not (isinstance(busy_poll_s, int | float) and 0 <= busy_poll_s <= MAX_BUSY_POLL_S):
@@ -419,6 +467,10 @@ class Server:
         between threads).
         """
         zmq = require_zmq()
+        with realtime(self.realtime_priority):
+            self._serve(zmq, poll_ms, announce)
+
+    def _serve(self, zmq: Any, poll_ms: int, announce: Any) -> None:
         context = zmq.Context()
         socket = context.socket(zmq.ROUTER)
         socket.setsockopt(zmq.LINGER, 0)
@@ -442,19 +494,27 @@ class Server:
             self.ready.set()
             if announce is not None:
                 announce(self.endpoint)
-            poller = zmq.Poller()
-            poller.register(socket, zmq.POLLIN)
+            # a blocking receive waits at most poll_ms, so a stop is seen that soon
+            socket.setsockopt(zmq.RCVTIMEO, poll_ms)
             next_expiry = time.monotonic() + 1.0
             busy_until = 0.0
             while not self._stopping.is_set():
-                # within the busy-poll window after a request, and while a step_many is being
-                # served, poll without sleeping
-                busy = self._jobs or time.monotonic() < busy_until
-                if poller.poll(0 if busy else poll_ms):
-                    self._drain(socket, zmq)
-                    busy_until = time.monotonic() + self.busy_poll_s
-                if self._jobs:
-                    self._advance(socket, zmq)
+                if self._jobs or time.monotonic() < busy_until:
+                    # within the busy-poll window after a request, and while a step_many is
+                    # being served, look for requests without sleeping
+                    if socket.get(zmq.EVENTS) & zmq.POLLIN:
+                        self._drain(socket, zmq)
+                        busy_until = time.monotonic() + self.busy_poll_s
+                    if self._jobs:
+                        self._advance(socket, zmq)
+                else:
+                    try:
+                        self._request(socket, zmq, 0)
+                    except zmq.Again:
+                        pass  # poll_ms without a request
+                    else:
+                        self._drain(socket, zmq)
+                        busy_until = time.monotonic() + self.busy_poll_s
                 if time.monotonic() >= next_expiry:
                     self.expire()
                     next_expiry = time.monotonic() + min(1.0, self.idle_timeout_s / 4)
@@ -470,31 +530,43 @@ class Server:
 
     def _drain(self, socket: Any, zmq: Any) -> None:
         """Answer every request waiting on the socket (or queue it behind its client's job)."""
-        while not self._stopping.is_set():
-            try:
-                frames = socket.recv_multipart(zmq.NOBLOCK, copy=True)
-            except zmq.Again:
-                return
-            identity, rest = frames[0], frames[1:]
-            # A REQ client puts an empty delimiter frame first; a DEALER client need not.
-            envelope = [identity, b""] if len(rest) >= 2 and rest[0] == b"" else [identity]
-            body = rest[len(envelope) - 1 :]
-            if len(body) != 1:
-                error = ProtocolError("a request is one JSON object in one frame")
+        try:
+            while not self._stopping.is_set() and socket.get(zmq.EVENTS) & zmq.POLLIN:
+                self._request(socket, zmq, zmq.NOBLOCK)
+        except zmq.Again:
+            pass  # none after all
+
+    def _request(self, socket: Any, zmq: Any, flags: int) -> None:
+        """Receive one request (zmq.Again when none comes) and answer it, or queue it behind
+        its client's job. The frames are read one by one (``recv_multipart`` asks after every
+        frame whether another follows; after a ROUTER's identity frame one always does)."""
+        identity = socket.recv(flags)
+        first = socket.recv()
+        # A REQ client puts an empty delimiter frame first; a DEALER client need not.
+        if not socket.get(zmq.RCVMORE):
+            envelope, body = [identity], [first]
+        else:
+            envelope, body = ([identity, b""], []) if first == b"" else ([identity], [first])
+            while True:
+                body.append(socket.recv())
+                if not socket.get(zmq.RCVMORE):
+                    break
+        if len(body) != 1:
+            error = ProtocolError("a request is one JSON object in one frame")
+            self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
+            return
+        client = self.clients.get(identity)
+        if client is not None and client.job is not None:
+            if len(client.backlog) < MAX_WAITING_REQUESTS:
+                client.backlog.append((envelope, body[0]))
+            else:
+                error = InvalidInputError(
+                    f"more than {MAX_WAITING_REQUESTS} requests sent while a step_many is "
+                    "served: this one is refused"
+                )
                 self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
-                continue
-            client = self.clients.get(identity)
-            if client is not None and client.job is not None:
-                if len(client.backlog) < MAX_WAITING_REQUESTS:
-                    client.backlog.append((envelope, body[0]))
-                else:
-                    error = InvalidInputError(
-                        f"more than {MAX_WAITING_REQUESTS} requests sent while a step_many is "
-                        "served: this one is refused"
-                    )
-                    self._send(socket, zmq, envelope, encode_reply(error_reply(error)))
-                continue
-            self._take(socket, zmq, identity, envelope, body[0])
+            return
+        self._take(socket, zmq, identity, envelope, body[0])
 
     def _take(self, socket: Any, zmq: Any, identity: bytes, envelope: list[bytes],
               payload: bytes) -> None:  # fmt: skip
@@ -534,9 +606,15 @@ class Server:
             self._take(socket, zmq, identity, envelope, payload)
 
     def _send(self, socket: Any, zmq: Any, envelope: list[bytes], payload: bytes) -> None:
-        # A client whose queue is full (it stopped reading) loses this reply.
-        with contextlib.suppress(zmq.Again):
-            socket.send_multipart([*envelope, payload], zmq.NOBLOCK)
+        # A client whose queue is full (it stopped reading) loses this reply (the router drops
+        # it whole). Frame by frame: send_multipart checks each frame's type in Python first.
+        more = zmq.SNDMORE | zmq.NOBLOCK
+        try:
+            for frame in envelope:
+                socket.send(frame, more)
+            socket.send(payload, zmq.NOBLOCK)
+        except zmq.Again:
+            pass
 
     def serve_until_signalled(self, announce: Any = None) -> None:
         """:meth:`serve` in this (main) thread until SIGTERM or SIGINT."""
