@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from contiplan.kinematics.pcc import chain_step_kernel
+from contiplan.kinematics.pcc import arc_terms_kernel, compose_arc_kernel
 from contiplan.kinematics.robot import Robot
 
 # Limit flags written by the fitting kernel, one bit mask per segment.
@@ -29,10 +29,15 @@ _TINY = 1e-12
 
 
 @njit(cache=True)
-def fit_arc_kernel(rotation, origin, target, previous_phi):
-    """Arc ``(L, phi, theta)`` from ``origin`` with tangent ``rotation[:, 2]`` to ``target``.
+def fit_arc_terms_kernel(rotation, origin, target, previous_phi):
+    """Arc from ``origin`` with tangent ``rotation[:, 2]`` to ``target``, with its trigonometry.
 
-    ``previous_phi`` is kept when the chord is along the tangent and phi is undefined.
+    Returns ``(L, phi, theta, cos phi, sin phi, cos theta, sin theta, sin(theta / 2))``;
+    ``previous_phi`` is kept when the chord is along the tangent and phi is undefined. The
+    sines and cosines come from the chord ``(x, y, z)`` in the segment's base frame, not from
+    the angles (exact identities; they differ from ``cos(phi)`` etc. by round-off, ~1e-16):
+    with ``l = |(x, y)|`` and ``theta = 2 atan2(l, z)``, ``(cos phi, sin phi) = (x, y) / l``,
+    ``cos theta = (z^2 - l^2) / |c|^2``, ``sin theta = 2 l z / |c|^2``, ``sin(theta/2) = l / |c|``.
     """
     c0 = target[0] - origin[0]
     c1 = target[1] - origin[1]
@@ -42,22 +47,37 @@ def fit_arc_kernel(rotation, origin, target, previous_phi):
     y = rotation[0, 1] * c0 + rotation[1, 1] * c1 + rotation[2, 1] * c2
     z = rotation[0, 2] * c0 + rotation[1, 2] * c1 + rotation[2, 2] * c2
     lateral = np.sqrt(x * x + y * y)
-    chord = np.sqrt(lateral * lateral + z * z)
+    lateral2 = lateral * lateral
+    chord2 = lateral2 + z * z
+    chord = np.sqrt(chord2)
     if chord < _TINY:
-        return 0.0, previous_phi, 0.0
+        return 0.0, previous_phi, 0.0, np.cos(previous_phi), np.sin(previous_phi), 1.0, 0.0, 0.0
     theta = 2.0 * np.arctan2(lateral, z)
-    phi = previous_phi if lateral <= 1e-12 * chord else np.arctan2(y, x)
-    half = 0.5 * theta
+    if lateral <= 1e-12 * chord:
+        phi, cos_phi, sin_phi = previous_phi, np.cos(previous_phi), np.sin(previous_phi)
+    else:
+        phi, cos_phi, sin_phi = np.arctan2(y, x), x / lateral, y / lateral
+    half, half_sine = 0.5 * theta, lateral / chord
     if half < 1e-4:
         length = chord * (1.0 + half * half / 6.0)
-    elif np.sin(half) < _TINY:
+    elif half_sine < _TINY:
         length = np.inf
     else:
-        length = chord * half / np.sin(half)
-    return length, phi, theta
+        length = chord * half / half_sine
+    cos_theta, sin_theta = (z * z - lateral2) / chord2, 2.0 * lateral * z / chord2
+    return length, phi, theta, cos_phi, sin_phi, cos_theta, sin_theta, half_sine
 
 
 @njit(cache=True)
+def fit_arc_kernel(rotation, origin, target, previous_phi):
+    """Arc ``(L, phi, theta)`` from ``origin`` with tangent ``rotation[:, 2]`` to ``target``.
+
+    ``previous_phi`` is kept when the chord is along the tangent and phi is undefined.
+    """
+    return fit_arc_terms_kernel(rotation, origin, target, previous_phi)[:3]
+
+
+@njit(cache=True, inline="always")
 def fit_configuration_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                              limits):  # fmt: skip
     """Fit arcs through ``targets`` (n+1, 3) segment by segment, clamped to the limits.
@@ -65,18 +85,24 @@ def fit_configuration_kernel(targets, length_min, length_max, theta_max, config,
     Each arc starts at the end frame of the already fitted (and clamped) chain, so a clamp moves
     every later joint. ``config`` (3n,) holds the previous configuration on entry (for phi where
     it is undefined) and the result on exit; ``joints`` (n+1, 3) and ``frames`` (n+1, 3, 3) get
-    the forward kinematics of the result and ``limits`` (n,) a ``LIMIT_*`` bit mask per segment.
+    the chain of the result and ``limits`` (n,) a ``LIMIT_*`` bit mask per segment. The chain
+    is composed from the fit's own sines (:func:`fit_arc_terms_kernel`), so it equals
+    ``forward_kinematics(config)`` to round-off (~1e-13 mm), not bit for bit.
     """
     n = config.shape[0] // 3
-    joints[0, :] = targets[0]
-    frames[0, :, :] = 0.0
-    for k in range(3):
+    for k in range(3):  # in scalars: joints[0] = targets[0] would copy targets[0] first
+        joints[0, k] = targets[0, k]
+        for c in range(3):
+            frames[0, k, c] = 0.0
         frames[0, k, k] = 1.0
     for i in range(n):
-        length, phi, theta = fit_arc_kernel(frames[i], joints[i], targets[i + 1], config[n + i])
+        length, phi, theta, cos_phi, sin_phi, cos_theta, sin_theta, half_sine = (
+            fit_arc_terms_kernel(frames[i], joints[i], targets[i + 1], config[n + i])
+        )
         code = 0
         if theta > theta_max[i]:
             theta = theta_max[i]
+            cos_theta, sin_theta, half_sine = np.cos(theta), np.sin(theta), np.sin(0.5 * theta)
             code |= 4
         if length > length_max[i]:
             length = length_max[i]
@@ -88,7 +114,8 @@ def fit_configuration_kernel(targets, length_min, length_max, theta_max, config,
         config[i] = length
         config[n + i] = phi
         config[2 * n + i] = theta
-        chain_step_kernel(frames[i], joints[i], length, phi, theta, frames[i + 1], joints[i + 1])
+        arc = arc_terms_kernel(length, cos_phi, sin_phi, theta, cos_theta, sin_theta, half_sine)
+        compose_arc_kernel(frames[i], joints[i], arc, frames[i + 1], joints[i + 1])
 
 
 def fit_arc(

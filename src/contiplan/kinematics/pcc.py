@@ -12,6 +12,8 @@ rest of the code calls.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -50,16 +52,43 @@ def segment_local_kernel(length, phi, theta, rotation, position):
     position[2] = length * sinc
 
 
+class ArcTerms(NamedTuple):
+    """What composing a segment takes: its length (mm) and the trigonometry of its angles.
+
+    ``sinc``, ``cosc`` are :func:`arc_coefficients_kernel`'s ``sin(theta)/theta`` and
+    ``(1 - cos(theta))/theta``; :func:`arc_terms_kernel` builds them from known sines.
+    """
+
+    length: float
+    cos_phi: float
+    sin_phi: float
+    cos_theta: float
+    sin_theta: float
+    sinc: float
+    cosc: float
+
+
 @njit(cache=True)
-def chain_step_kernel(frame_rotation, frame_origin, length, phi, theta, out_rotation, out_origin):
-    """Compose one segment onto a frame: writes the segment's end frame to the ``out_*`` arrays.
+def arc_terms_kernel(length, cos_phi, sin_phi, theta, cos_theta, sin_theta, half_sine):
+    """:class:`ArcTerms` of a segment whose sines are known (``half_sine = sin(theta/2)``).
+
+    The coefficients with :func:`arc_coefficients_kernel`'s arithmetic and series.
+    """
+    if abs(theta) < _SERIES_THETA:
+        sinc, cosc = arc_coefficients_kernel(theta)
+    else:
+        sinc, cosc = sin_theta / theta, 2.0 * half_sine * half_sine / theta
+    return ArcTerms(length, cos_phi, sin_phi, cos_theta, sin_theta, sinc, cosc)
+
+
+@njit(cache=True)
+def compose_arc_kernel(frame_rotation, frame_origin, arc, out_rotation, out_origin):
+    """Compose one segment (:class:`ArcTerms`) onto a frame: its end frame into the ``out_*``.
 
     The segment's local frame is :func:`segment_local_kernel`'s, in scalars (no work arrays:
     this runs several times a planner step), with the same arithmetic in the same order.
     """
-    cp, sp = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    sinc, cosc = arc_coefficients_kernel(theta)
+    length, cp, sp, ct, st, sinc, cosc = arc
     r01 = cp * sp * (ct - 1.0)
     r00, r02 = cp * cp * ct + sp * sp, cp * st
     r10, r11, r12 = r01, sp * sp * ct + cp * cp, sp * st
@@ -72,6 +101,14 @@ def chain_step_kernel(frame_rotation, frame_origin, length, phi, theta, out_rota
         out_rotation[row, 0] = 0.0 + a0 * r00 + a1 * r10 + a2 * r20
         out_rotation[row, 1] = 0.0 + a0 * r01 + a1 * r11 + a2 * r21
         out_rotation[row, 2] = 0.0 + a0 * r02 + a1 * r12 + a2 * r22
+
+
+@njit(cache=True)
+def chain_step_kernel(frame_rotation, frame_origin, length, phi, theta, out_rotation, out_origin):
+    """Compose the segment ``(length, phi, theta)`` onto a frame (:func:`compose_arc_kernel`)."""
+    sinc, cosc = arc_coefficients_kernel(theta)
+    arc = ArcTerms(length, np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), sinc, cosc)
+    compose_arc_kernel(frame_rotation, frame_origin, arc, out_rotation, out_origin)
 
 
 @njit(cache=True)

@@ -75,6 +75,25 @@ class PlannerInputs(NamedTuple):
     scene: bool = False
 
 
+def checked_target(target: object) -> tuple[np.ndarray, list[float]]:
+    """A target point (3,) as an array and as three Python floats ``[x, y, z]`` (mm).
+
+    Raises:
+        ConfigurationError: Any other shape, or a value that is not a finite number.
+    """
+    try:
+        point = np.asarray(target, _FLOAT)
+        # Python floats are cheaper to check than numpy scalars; any shape but (3,) fails here
+        # too (unpacking, or adding lists and checking a list).
+        coordinates = point.tolist()
+        x, y, z = coordinates
+        if math.isfinite(x + y + z):
+            return point, coordinates
+    except (TypeError, ValueError):
+        pass
+    raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
+
+
 class Planner(abc.ABC):
     """A head-following planner for one robot.
 
@@ -116,17 +135,7 @@ class Planner(abc.ABC):
 
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
-        try:
-            point = np.asarray(target, _FLOAT)
-            # Python floats are cheaper to check than numpy scalars; any shape but (3,) fails
-            # here too (unpacking, or adding lists and checking a list).
-            x, y, z = point.tolist()
-            finite = math.isfinite(x + y + z)
-        except (TypeError, ValueError):
-            finite = False
-        if not finite:
-            raise ConfigurationError(f"a target point is three finite numbers, got {target!r}")
-        result = self._step(point)
+        result = self._step(checked_target(target)[0])
         self.config_ = result[0]
         return result
 
@@ -145,45 +154,49 @@ class Planner(abc.ABC):
         return track(self, path, config, progress=progress, scene=scene)
 
 
-@njit(cache=True)
-def chain_views(values, points):
-    """Views of a :class:`JointStatePlanner`'s packed buffers, for ``n`` segments.
+def chain_size(n: int, parameters: int = 0) -> int:
+    """Length of a :class:`JointStatePlanner`'s packed chain (:func:`chain_views`)."""
+    return 21 * n + 15 + parameters
 
-    ``values`` (6n + p,) holds ``config`` (3n,), then ``length_min``, ``length_max``,
-    ``theta_max`` (n,) each, then ``p`` parameters of the planner's own; ``points``
-    (2n+2, 3) the joint points ``P_0..P_n`` then as many scratch points. Returns ``(config,
-    length_min, length_max, theta_max, parameters, joints, scratch)``. Leading slices cost
-    nothing in compiled code (a reshape would: about 0.15 us each).
+
+@njit(cache=True, inline="always")
+def chain_views(chain, n):
+    """Views of a :class:`JointStatePlanner`'s packed chain ``chain`` for ``n`` segments.
+
+    ``chain`` (:func:`chain_size`,) holds ``config`` (3n,), then ``length_min``,
+    ``length_max``, ``theta_max`` (n,) each, the joint points ``P_0..P_n`` and as many scratch
+    points ((n+1, 3) each), the frames at the joints (n+1, 3, 3), then the planner's own
+    parameters. Returns ``(config, length_min, length_max, theta_max, joints, scratch, frames,
+    parameters)``. Slices cost nothing in compiled code, a reshape about 0.03 us: two here.
     """
-    n = points.shape[0] // 2 - 1
+    points = chain[6 * n : 12 * n + 6].reshape((2 * n + 2, 3))
     return (
-        values[: 3 * n],
-        values[3 * n : 4 * n],
-        values[4 * n : 5 * n],
-        values[5 * n : 6 * n],
-        values[6 * n :],
+        chain[: 3 * n],
+        chain[3 * n : 4 * n],
+        chain[4 * n : 5 * n],
+        chain[5 * n : 6 * n],
         points[: n + 1],
         points[n + 1 :],
+        chain[12 * n + 6 : 21 * n + 15].reshape((n + 1, 3, 3)),
+        chain[21 * n + 15 :],
     )
 
 
 class JointStatePlanner(Planner):
     """A planner whose compiled kernels update the chain in place, one work array set a robot.
 
-    It keeps the limits and the chain state the kernels work on, packed in a few arrays with a
+    It keeps the limits and the chain state the kernels work on packed in one array, with a
     named view for each part (:func:`chain_views`): a kernel called from Python pays about 0.1 us
-    for every array it takes, so a streaming step's kernel takes the packed ones. ``reset`` puts
+    for every array it takes, so a streaming step's kernel takes the packed one. ``reset`` puts
     the configuration there and computes its joints and frames.
 
     Args:
         robot: The robot.
-        parameters: Size of the planner's own part of ``_chain_values`` (``_parameters``).
+        parameters: Size of the planner's own part of ``_chain`` (``_parameters``).
 
     Attributes:
-        _chain_values: ``config``, ``length_min``, ``length_max``, ``theta_max`` and the
-            planner's parameters, packed, (6n + parameters,).
-        _parameters: The planner's part of ``_chain_values`` (e.g. PAHF's auxiliary-point terms).
-        _chain_points: Joint points then scratch points, packed, (2n+2, 3), mm.
+        _chain: The packed chain, (:func:`chain_size`,).
+        _parameters: The planner's part of ``_chain`` (e.g. PAHF's auxiliary-point terms).
         _length_min, _length_max, _theta_max: The robot's limits (n,), mm and rad.
         _config: Working configuration (3n,), updated in place by the kernels.
         _joints: Joint points ``P_0..P_n`` of ``_config``, shape (n+1, 3), mm.
@@ -196,12 +209,8 @@ class JointStatePlanner(Planner):
 
     def __init__(self, robot: Robot, parameters: int = 0) -> None:
         n = robot.n
-        self._chain_values = np.zeros(6 * n + parameters)
-        self._chain_points = np.zeros((2 * n + 2, 3))
-        self._frames = np.zeros((n + 1, 3, 3))
-        views = chain_views(self._chain_values, self._chain_points)
-        (self._config, self._length_min, self._length_max, self._theta_max, self._parameters,
-         self._joints, self._scratch) = views  # fmt: skip
+        self._chain = np.zeros(chain_size(n, parameters))
+        self._chain_views(n)
         self._length_min[:] = robot.length_min
         self._length_max[:] = robot.length_max
         self._theta_max[:] = robot.theta_max
@@ -209,6 +218,16 @@ class JointStatePlanner(Planner):
         self._no_limits = np.zeros(n, dtype=np.int64)
         self._no_limits.flags.writeable = False
         super().__init__(robot)
+
+    def _chain_views(self, n: int) -> None:
+        """Name the parts of ``_chain`` (:func:`chain_views`)."""
+        (self._config, self._length_min, self._length_max, self._theta_max, self._joints,
+         self._scratch, self._frames, self._parameters) = chain_views(self._chain, n)  # fmt: skip
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # copy.deepcopy and pickle copy each view on its own: make them views of _chain again.
+        self.__dict__.update(state)
+        self._chain_views(self.robot.n)
 
     def reset(self, config: np.ndarray | None = None) -> None:
         super().reset(config)

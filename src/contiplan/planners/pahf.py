@@ -15,13 +15,21 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 from numba import njit
 
 from contiplan.errors import PlannerError
 from contiplan.kinematics.arcfit import fit_configuration_kernel
 from contiplan.kinematics.robot import Robot
-from contiplan.planners.base import JointStatePlanner, PlannerInputs, StepResult, chain_views
+from contiplan.planners.base import (
+    _FLOAT,
+    JointStatePlanner,
+    PlannerInputs,
+    StepResult,
+    chain_views,
+    checked_target,
+)
 from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
 
@@ -30,6 +38,8 @@ from contiplan.planners.registry import register
 DEFAULT_IV = (8.0, math.pi, 5 * math.pi / 8)
 
 _TINY = 1e-12
+# Above this (mm) dx^2 + dy^2 is a normal number, so (dx, dy) / rho is exact to round-off.
+_NORMAL_RHO = 1e-150
 # Largest k_L and IV angle (rad) accepted: far beyond any useful IV (the grid stops at k_L =
 # 150), small enough that the auxiliary points stay far from overflow.
 MAX_K_L = 1e6
@@ -39,7 +49,7 @@ _new_tuple = tuple.__new__
 _OK = Outcome.OK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, sin_y, targets):
     """Fill ``targets`` (n+1, 3) with the moved joints ``P'_0..P'_n`` of one PAHF update.
 
@@ -66,10 +76,15 @@ def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, s
             nx, ny, nz = dx / step, dy / step, dz / step
             # G: tilt by theta_y in the plane through the step vector and the z axis.
             rho = np.sqrt(dx * dx + dy * dy)
-            azimuth = np.arctan2(dy, dx)
+            if rho > _NORMAL_RHO:
+                # cos and sin of the step's azimuth atan2(dy, dx), without the trigonometry
+                cos_a, sin_a = dx / rho, dy / rho
+            else:  # rho^2 may have underflowed: (dx, dy) / rho would not be a unit vector
+                azimuth = np.arctan2(dy, dx)
+                cos_a, sin_a = np.cos(azimuth), np.sin(azimuth)
             tilted_r = rho * cos_y + dz * sin_y
-            gx = tilted_r * np.cos(azimuth)
-            gy = tilted_r * np.sin(azimuth)
+            gx = tilted_r * cos_a
+            gy = tilted_r * sin_a
             gz = -rho * sin_y + dz * cos_y
             # F: Rodrigues rotation by theta_rot about the step direction n.
             n_dot_g = nx * gx + ny * gy + nz * gz
@@ -105,7 +120,7 @@ def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
                                 frames, limits, target)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                          limits, target):  # fmt: skip
     """The arc fit of a PAHF update (:func:`fit_configuration_kernel`); returns the tip error."""
@@ -128,23 +143,44 @@ def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float
 
 
 @njit(cache=True)
-def pahf_packed_step_kernel(values, points, frames, target):
-    """:func:`pahf_step_kernel` on a PAHF planner's packed buffers (:func:`chain_views`).
+def pahf_chain_step_kernel(chain, n, x, y, z):
+    """:func:`pahf_step_kernel` on a PAHF planner's packed chain (:func:`chain_views`).
 
     Its parameters are the :func:`auxiliary_terms` of the IV (5, computed once, not every step)
-    and then the arc fit's ``LIMIT_*`` masks (n, as floats: one array fewer to pass). A call
-    from Python unboxes four arrays, not nine (each costs about 0.1 us). Returns the tip error
-    (mm) and whether any limit was hit (a step without one need not copy the masks).
+    and then the arc fit's ``LIMIT_*`` masks (n, as floats: one array fewer to pass). ``Q_k``
+    is ``(x, y, z)`` (mm), written to the last scratch point (where the moved tip goes): a call
+    from Python unboxes one array and three floats (an array costs about 0.1 us). Returns the
+    tip error (mm) and whether any limit was hit (a step without one need not copy the masks).
     """
-    config, length_min, length_max, theta_max, parameters, joints, targets = chain_views(
-        values, points
+    config, length_min, length_max, theta_max, joints, targets, frames, parameters = chain_views(
+        chain, n
     )
     terms, limits = parameters[:AUXILIARY_TERMS], parameters[AUXILIARY_TERMS:]
+    target = targets[n]
+    target[0], target[1], target[2] = x, y, z
     joint_targets_kernel(joints, config, target, terms[0], terms[1], terms[2], terms[3],
                          terms[4], targets)  # fmt: skip
     tip_error = fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
                                      frames, limits, target)  # fmt: skip
     return tip_error, limits.any()
+
+
+def _chain_step(chain: np.ndarray, n: int, x: float, y: float, z: float) -> tuple[float, bool]:
+    """:func:`pahf_chain_step_kernel`, called through its compiled entry point once it has one.
+
+    numba's dispatcher finds the compiled version for the arguments' types on every call
+    (about 0.2 us); the entry point skips that, and checks no type: the arguments are always a
+    planner's own chain (:func:`~contiplan.planners.base.chain_size` floats), its ``n`` and
+    three Python floats.
+    """
+    global _chain_step
+    result = pahf_chain_step_kernel(chain, n, x, y, z)
+    try:
+        signature = tuple(numba.typeof(value) for value in (chain, n, x, y, z))
+        _chain_step = pahf_chain_step_kernel.overloads[signature].entry_point
+    except (AttributeError, KeyError):  # another numba: keep the dispatcher
+        _chain_step = pahf_chain_step_kernel
+    return result
 
 
 def check_iv(iv: object) -> tuple[float, float, float]:
@@ -203,6 +239,7 @@ class PAHF(JointStatePlanner):
         iv_source: str | None = None,
     ) -> None:
         self._iv = check_iv(iv)
+        self._n = robot.n
         self.iv_source = iv_source or ("given" if iv is not DEFAULT_IV else "default")
         self.scene = None
         self._adjuster = None
@@ -213,6 +250,11 @@ class PAHF(JointStatePlanner):
             self.scene = self._adjuster.scene
         super().__init__(robot, parameters=AUXILIARY_TERMS + robot.n)
         self._parameters[:AUXILIARY_TERMS] = auxiliary_terms(self.iv)
+        # step() does the update itself unless a subclass's _step or the adjustment adds to it
+        self._streams = type(self)._step is PAHF._step and self._adjuster is None
+
+    def _chain_views(self, n: int) -> None:
+        super()._chain_views(n)
         self._limit_codes = self._parameters[AUXILIARY_TERMS:]
 
     @property
@@ -237,18 +279,38 @@ class PAHF(JointStatePlanner):
         """Posture-adjustment corrections at each step since the reset (empty without scene)."""
         return [] if self._adjuster is None else list(self._adjuster.iterations_)
 
+    def step(self, target: np.ndarray) -> StepResult:
+        if not self._streams:
+            return super().step(target)
+        # Planner.step and _step in one call, for a controller's every cycle: each Python call
+        # and attribute look-up costs 0.03-0.1 us.
+        try:  # checked_target's test, inline (a call costs about 0.1 us)
+            x, y, z = np.asarray(target, _FLOAT).tolist()
+            finite = math.isfinite(x + y + z)
+        except (TypeError, ValueError):
+            finite = False
+        if not finite:
+            x, y, z = checked_target(target)[1]  # raises the error
+        tip_error, limited = _chain_step(self._chain, self._n, x, y, z)
+        self.config_ = config = self._config.copy()
+        if limited or not tip_error <= self.tip_tolerance_mm:
+            return self._result(config, tip_error, limited)
+        return _new_tuple(StepResult, (config, tip_error, _OK, self._no_limits, math.nan))
+
     def _step(self, target: np.ndarray) -> StepResult:
-        tip_error, limited = pahf_packed_step_kernel(
-            self._chain_values, self._chain_points, self._frames, target
-        )
+        tip_error, limited = _chain_step(self._chain, self._n, *target.tolist())
         if self._adjuster is not None and self._adjuster.adjust(
             self._joints, self._frames, self._config
         ):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
+        return self._result(self._config.copy(), tip_error, limited)
+
+    def _result(self, config: np.ndarray, tip_error: float, limited: bool) -> StepResult:
+        """The step's result: ``config`` (3n,) the caller's, ``tip_error`` mm, limits hit."""
         flags = self._limit_codes.astype(np.int64) if limited else self._no_limits
         if tip_error <= self.tip_tolerance_mm:
             outcome = _OK
         else:
             outcome = Outcome.LIMIT if limited else Outcome.NOT_CONVERGED
         # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
-        return _new_tuple(StepResult, (self._config.copy(), tip_error, outcome, flags, math.nan))
+        return _new_tuple(StepResult, (config, tip_error, outcome, flags, math.nan))
