@@ -25,14 +25,16 @@ def _reference(robot, path, iv) -> float:
 @pytest.mark.parametrize("name", ["Path1", "Path2", "Path3"])
 @pytest.mark.parametrize("iv", list(TABLE2_IVS.values()))
 def test_kernel_equals_track_error_on_the_paper_paths(sim3, name, iv):
-    """path_error equals PAHF(robot, iv).track(path).error_mm to the last bit."""
+    """path_error equals PAHF(robot, iv).track(path).error_mm to 1e-9 mm (the same PAHF
+    configurations; the kernel samples the bodies on the frames PAHF's fit leaves, which equal
+    forward_kinematics' to round-off)."""
     path = Path.from_pcc(sim3, SIM3_PATHS[name])
-    assert path_error(sim3, path, iv) == _reference(sim3, path, iv)
+    assert path_error(sim3, path, iv) == pytest.approx(_reference(sim3, path, iv), abs=1e-9)
 
 
 def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
-    """On random paths of both robots and random IVs, kernel and planner agree to the last bit
-    (inf included): the kernel's shortcuts skip only samples that cannot raise the maximum."""
+    """On random paths of both robots and random IVs, kernel and planner agree to 1e-9 mm (inf
+    included): the kernel's shortcuts skip only samples that cannot raise the maximum."""
     rng = np.random.default_rng(5)
     for robot in (sim3, proto2):
         for c_path in sample_paths(robot, 11, np.arange(4)):
@@ -41,12 +43,12 @@ def test_kernel_equals_track_error_on_random_paths_and_ivs(sim3, proto2):
                 [rng.uniform(0, 60, 4), rng.uniform(0, 2 * np.pi, 4), rng.uniform(0, np.pi, 4)]
             )
             expected = [_reference(robot, path, iv) for iv in ivs]
-            np.testing.assert_array_equal(grid_errors(robot, path, ivs), expected)
+            np.testing.assert_allclose(grid_errors(robot, path, ivs), expected, rtol=0, atol=1e-9)
 
 
 def test_kernel_equals_track_error_where_the_deviation_peaks_before_the_end(sim3):
     """The kernel measures the steps last first; where the largest deviation is at an earlier
-    step (the backward pass must still raise its maximum there), it agrees to the last bit."""
+    step (the backward pass must still raise its maximum there), it agrees to 1e-9 mm."""
     ivs = IVGrid.for_robot(sim3).ivs()[::23]
     peaked_early = 0
     for c_path in sample_paths(sim3, 4, np.arange(3)):
@@ -59,7 +61,7 @@ def test_kernel_equals_track_error_where_the_deviation_peaks_before_the_end(sim3
                 continue
             per_step = deviations(result.configs, path.points)
             peaked_early += int(np.argmax(per_step) < len(per_step) - 1)
-            assert error == per_step.max()
+            assert error == pytest.approx(per_step.max(), abs=1e-9)
     assert peaked_early >= 5  # the case this test is about does occur
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -96,3 +98,25 @@ def test_bad_targets_are_refused_and_change_nothing(run, case):
         planner.step(BAD_TARGETS[case])
     np.testing.assert_array_equal(planner.config_, before)
     np.testing.assert_allclose(planner.step(path.points[1]).config, result.configs[2], atol=1e-9)
+
+
+def test_a_copy_steps_on_like_the_original(run):
+    """copy.deepcopy of a planner mid-path continues exactly as the original (its work arrays
+    are its own, still views of one packed chain where the planner keeps one)."""
+    planner, path, _ = run
+    planner.reset()
+    for point in path.points[:3]:
+        planner.step(point)
+    twin = copy.deepcopy(planner)
+    for point in path.points[3:6]:
+        np.testing.assert_array_equal(twin.step(point).config, planner.step(point).config)
+
+
+def test_a_result_owns_its_configuration(run):
+    """A step's ``config`` is a fresh array: later steps leave it as it was."""
+    planner, path, _ = run
+    planner.reset()
+    first = planner.step(path.points[0])
+    kept = first.config.copy()
+    planner.step(path.points[1])
+    np.testing.assert_array_equal(first.config, kept)

@@ -10,10 +10,12 @@ import pytest
 from contiplan.errors import PlannerError
 from contiplan.kinematics.pcc import joint_points
 from contiplan.kinematics.robot import Robot, Segment, wrap_angle
+from contiplan.metrics import deviations
 from contiplan.paths.path import Path
 from contiplan.planners.outcome import Outcome, SegmentLimit, Stop
-from contiplan.planners.pahf import PAHF
+from contiplan.planners.pahf import DEFAULT_IV, PAHF
 from contiplan.scenarios import SIM3_PATHS, TABLE2_IVS
+from tests import plain_trig
 
 
 @pytest.mark.parametrize("name", ["Path1", "Path2", "Path3", "Path4"])
@@ -121,3 +123,37 @@ def test_bad_iv_is_rejected(sim3, iv):
     """An IV that is not three finite numbers with k_L >= 0 raises PlannerError."""
     with pytest.raises(PlannerError):
         PAHF(sim3, iv=iv)
+
+
+@pytest.mark.parametrize("name", ["Path1", "Path2", "Path3", "Path4"])
+@pytest.mark.parametrize("iv", [TABLE2_IVS["IV1"], TABLE2_IVS["IV3"], DEFAULT_IV])
+def test_run_equals_the_plain_trigonometry_reference(sim3, name, iv):
+    """The compiled update (sines and cosines from the step vectors and chords) gives the
+    configurations, joints and Error_path of the update with the trigonometry of its angles
+    (tests/plain_trig.py) to 1e-9 mm and rad (measured: about 4e-13)."""
+    path = Path.from_pcc(sim3, SIM3_PATHS[name])
+    result = PAHF(sim3, iv).track(path)
+    configs, tips, _ = plain_trig.pahf_run(sim3, iv, path.points)
+    n = sim3.n
+    np.testing.assert_allclose(result.configs[:, :n], configs[:, :n], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.configs[:, 2 * n :], configs[:, 2 * n :], rtol=0, atol=1e-9)
+    phase = wrap_angle(result.configs[:, n : 2 * n] - configs[:, n : 2 * n])
+    np.testing.assert_allclose(phase, 0.0, atol=1e-9)
+    np.testing.assert_allclose(result.tip_error_mm, tips, rtol=0, atol=1e-9)
+    assert result.error_mm == pytest.approx(deviations(configs, path.points).max(), abs=1e-9)
+
+
+def test_run_at_a_limit_equals_the_plain_trigonometry_reference(sim3):
+    """A bent path beyond reach: the run up to the step that hits the length limits, that
+    step's configuration, tip error and limit masks are the reference's too."""
+    path = Path.from_pcc(sim3, [200.0, 150.0, 0.3, 1.2, 0.8, 0.9])
+    planner = PAHF(sim3, (3.0, 1.0, 0.4))
+    result = planner.track(path)
+    assert result.stop is not None and result.stop.reason == Outcome.LIMIT
+    configs, tips, masks = plain_trig.pahf_run(sim3, planner.iv, path.points[: result.stop.step])
+    assert tips[-1] > 0.1 and tips[:-1].max() < 1e-6
+    np.testing.assert_allclose(result.configs, configs, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.tip_error_mm, tips, rtol=0, atol=1e-9)
+    planner.reset(configs[-2])
+    np.testing.assert_array_equal(planner.step(path.points[result.stop.step - 1]).limit_flags,
+                                  masks[-1])  # fmt: skip

@@ -77,6 +77,8 @@ def fit_arc_kernel(rotation, origin, target, previous_phi):
     return fit_arc_terms_kernel(rotation, origin, target, previous_phi)[:3]
 
 
+# inlined into its callers: a call passes every array with a reference count taken and given
+# back (two atomic operations each), which inlined code mostly drops
 @njit(cache=True, inline="always")
 def fit_configuration_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                              limits):  # fmt: skip

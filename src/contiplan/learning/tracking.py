@@ -1,7 +1,7 @@
 """Whole PAHF runs with their tracking error in one compiled call (the dataset's inner loop).
 
-:func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), the same
-number as ``PAHF(robot, iv).track(path).error_mm``, but without building a result: the run's states
+:func:`path_error` runs PAHF along a path for one IV and returns ``Error_path`` (Eq. 11), equal to
+``PAHF(robot, iv).track(path).error_mm`` to round-off, without building a result: the run's states
 are kept, and only once the tip has reached every path point (a run that misses one needs no
 metric) are the steps measured, the last first, keeping only the running maximum ``w`` of the
 deviation. The maximum does not depend on the order, and the deviation mostly grows along a run, so
@@ -21,7 +21,8 @@ exactly as :mod:`contiplan.metrics` does):
   those samples are never computed;
 - the samples left are taken exactly (backbone_kernel's arithmetic, the exact edge test, the
   exact nearest edge by chunks), largest bound first, until no bound left exceeds the maximum;
-- PAHF's step leaves the frames at the joints, which are the ones the backbone is built from.
+- PAHF's step leaves the frames at the joints, which the backbone is built from (they equal
+  forward kinematics of the configuration to round-off, ~1e-13 mm: docs/polyline.md).
 
 The argument and the margins: docs/polyline.md.
 
@@ -234,7 +235,7 @@ def path_error_kernel(track, initial_config, limits, iv, m, tip_tolerance, state
     points, targets, flags = track.points, state.targets, state.limit_flags
     length_min, length_max, theta_max = limits
     steps = points.shape[0]
-    # the IV's cosines and sines once a run (pahf_step_kernel takes them every step)
+    # the IV's cosines and sines once a run
     k_l, cos_rot, sin_rot = iv[0], np.cos(iv[1]), np.sin(iv[1])
     cos_y, sin_y = np.cos(iv[2]), np.sin(iv[2])
     for k in range(steps):

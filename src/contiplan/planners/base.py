@@ -159,6 +159,7 @@ def chain_size(n: int, parameters: int = 0) -> int:
     return 21 * n + 15 + parameters
 
 
+# inlined, as fit_configuration_kernel: views made and passed on without reference counts
 @njit(cache=True, inline="always")
 def chain_views(chain, n):
     """Views of a :class:`JointStatePlanner`'s packed chain ``chain`` for ``n`` segments.

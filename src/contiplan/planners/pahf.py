@@ -49,6 +49,7 @@ _new_tuple = tuple.__new__
 _OK = Outcome.OK
 
 
+# inlined (as fit_configuration_kernel and chain_views): no reference counts for its arrays
 @njit(cache=True, inline="always")
 def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, sin_y, targets):
     """Fill ``targets`` (n+1, 3) with the moved joints ``P'_0..P'_n`` of one PAHF update.
@@ -110,16 +111,7 @@ def joint_targets_kernel(joints, config, target, k_l, cos_rot, sin_rot, cos_y, s
         length_to_i = length_before
 
 
-@njit(cache=True)
-def pahf_step_kernel(joints, frames, config, target, k_l, theta_rot, theta_y,
-                     length_min, length_max, theta_max, targets, limits):  # fmt: skip
-    """One PAHF update in place on ``joints``, ``frames`` and ``config``; returns the tip error."""
-    joint_targets_kernel(joints, config, target, k_l, np.cos(theta_rot), np.sin(theta_rot),
-                         np.cos(theta_y), np.sin(theta_y), targets)  # fmt: skip
-    return fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints,
-                                frames, limits, target)  # fmt: skip
-
-
+# inlined, as joint_targets_kernel
 @njit(cache=True, inline="always")
 def fit_tip_error_kernel(targets, length_min, length_max, theta_max, config, joints, frames,
                          limits, target):  # fmt: skip
@@ -144,13 +136,14 @@ def auxiliary_terms(iv: tuple[float, float, float]) -> tuple[float, float, float
 
 @njit(cache=True)
 def pahf_chain_step_kernel(chain, n, x, y, z):
-    """:func:`pahf_step_kernel` on a PAHF planner's packed chain (:func:`chain_views`).
+    """One PAHF update towards ``Q_k = (x, y, z)`` (mm), in place on a planner's packed chain.
 
-    Its parameters are the :func:`auxiliary_terms` of the IV (5, computed once, not every step)
-    and then the arc fit's ``LIMIT_*`` masks (n, as floats: one array fewer to pass). ``Q_k``
-    is ``(x, y, z)`` (mm), written to the last scratch point (where the moved tip goes): a call
-    from Python unboxes one array and three floats (an array costs about 0.1 us). Returns the
-    tip error (mm) and whether any limit was hit (a step without one need not copy the masks).
+    ``chain`` is a :class:`PAHF`'s (:func:`chain_views`, ``n`` segments): its parameters are the
+    :func:`auxiliary_terms` of the IV (5, computed once, not every step) and then the arc fit's
+    ``LIMIT_*`` masks (n, as floats). ``Q_k`` goes to the last scratch point (where the moved
+    tip goes): a call from Python unboxes one array and four numbers (an array costs about
+    0.1 us). Returns the tip error (mm) and whether any limit was hit (a step without one need
+    not copy the masks).
     """
     config, length_min, length_max, theta_max, joints, targets, frames, parameters = chain_views(
         chain, n
