@@ -45,6 +45,7 @@ def test_fit_of_forward_kinematics_returns_the_joint_points(config):
     np.testing.assert_allclose(phase[bent], 0.0, atol=1e-5)
 
 
+@settings(deadline=None)  # the first example compiles fit_arc's kernel
 @given(st.floats(0.1, 100.0))
 def test_point_straight_ahead_is_a_straight_segment(distance):
     """A target on the tangent gives theta = 0 and L equal to the distance."""

@@ -273,11 +273,12 @@ class PAHF(JointStatePlanner):
         return [] if self._adjuster is None else list(self._adjuster.iterations_)
 
     def step(self, target: np.ndarray) -> StepResult:
+        """Move the tip to ``target`` (3,), mm: :meth:`Planner.step`, in one call."""
         if not self._streams:
             return super().step(target)
-        # Planner.step and _step in one call, for a controller's every cycle: each Python call
-        # and attribute look-up costs 0.03-0.1 us.
-        try:  # checked_target's test, inline (a call costs about 0.1 us)
+        # Planner.step and _step in one, for a controller's every cycle: each Python call and
+        # attribute look-up costs 0.03-0.1 us (so checked_target's test is inline too).
+        try:
             x, y, z = np.asarray(target, _FLOAT).tolist()
             finite = math.isfinite(x + y + z)
         except (TypeError, ValueError):
