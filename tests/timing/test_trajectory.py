@@ -106,7 +106,9 @@ def test_rest_to_rest_at_the_rate(timed):
     near_step = np.min(np.abs(uniform[:, None] - t.step_times_s[None]), axis=1) <= 0.25 / 100
     assert np.all(np.isin(uniform[~near_step], t.time_s))
     assert len(t.time_s) == np.count_nonzero(~near_step) + len(np.unique(t.step_times_s))
-    assert t.duration_s >= t.step_bound_s >= t.travel_bound_s > 0
+    # step_bound >= travel_bound holds exactly; in floating point they are two sums in different
+    # orders, equal to round-off where one actuator sets every step's time (as here)
+    assert t.duration_s >= t.step_bound_s >= t.travel_bound_s * (1 - 1e-12) > 0
 
 
 def test_position_limit_is_an_error_naming_actuator_step_and_value(tendon_sim3, path3_plan):
