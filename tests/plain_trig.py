@@ -24,6 +24,17 @@ def _ry(angle: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
+def auxiliary_direction(n: np.ndarray, theta_rot: float, theta_y: float) -> np.ndarray:
+    """``F(theta_rot) G(theta_y) n`` (3,) of a unit step direction ``n`` (3,), straight from
+    docs/conventions.md#eqs-3-5-auxiliary-point (angles in rad)."""
+    theta_z = math.atan2(n[1], n[0])
+    g = _rz(theta_z) @ _ry(theta_y) @ _rz(-theta_z)
+    cross = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    f = np.eye(3) * math.cos(theta_rot) + (1 - math.cos(theta_rot)) * np.outer(n, n)
+    f = f + math.sin(theta_rot) * cross
+    return f @ g @ n
+
+
 def segment(length: float, phi: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
     """Rotation (3, 3) and end point (3,) of one segment in its base frame (paper Eq. 1)."""
     rotation = _rz(phi) @ _ry(theta) @ _rz(-phi)
@@ -83,15 +94,8 @@ def joint_targets(joints: np.ndarray, config: np.ndarray, target: np.ndarray, iv
         if step < 1e-12:
             continue
         unit = step_vector / step
-        azimuth = math.atan2(step_vector[1], step_vector[0])
-        g = _rz(azimuth) @ _ry(theta_y) @ _rz(-azimuth) @ step_vector
-        skew = np.array([[0, -unit[2], unit[1]], [unit[2], 0, -unit[0]], [-unit[1], unit[0], 0]])
-        f = (
-            np.eye(3) * math.cos(theta_rot)
-            + (1 - math.cos(theta_rot)) * np.outer(unit, unit)
-            + math.sin(theta_rot) * skew
-        )
-        towards = joints[i] + k_l * (f @ g) - joints[i - 1]
+        towards = joints[i] + k_l * step * auxiliary_direction(unit, theta_rot, theta_y)
+        towards -= joints[i - 1]
         norm = np.linalg.norm(towards)
         if norm < 1e-12:
             continue

@@ -9,26 +9,7 @@ import pytest
 
 from contiplan.errors import InvalidInputError
 from contiplan.learning.grid import IVGrid, iv_from_offset, mirror_permutation, offset_from_iv
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-def _ry(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def _aux_direction(n: np.ndarray, theta_rot: float, theta_y: float) -> np.ndarray:
-    """F(theta_rot) G(theta_y) n straight from docs/conventions.md#eqs-3-5-auxiliary-point."""
-    theta_z = math.atan2(n[1], n[0])
-    g = _rz(theta_z) @ _ry(theta_y) @ _rz(-theta_z)
-    cross = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
-    f = np.eye(3) * math.cos(theta_rot) + (1 - math.cos(theta_rot)) * np.outer(n, n)
-    f = f + math.sin(theta_rot) * cross
-    return f @ g @ n
+from tests.plain_trig import auxiliary_direction
 
 
 def test_offset_is_the_auxiliary_vector_in_the_step_frame():
@@ -37,10 +18,10 @@ def test_offset_is_the_auxiliary_vector_in_the_step_frame():
     for _ in range(20):
         n = rng.normal(size=3)
         n /= np.linalg.norm(n)
-        e1 = _aux_direction(n, 0.0, math.pi / 2)  # the tilt direction in plane alpha
+        e1 = auxiliary_direction(n, 0.0, math.pi / 2)  # the tilt direction in plane alpha
         frame = np.column_stack([e1, np.cross(n, e1), n])
         iv = np.array([rng.uniform(0, 30), rng.uniform(0, 2 * np.pi), rng.uniform(0, np.pi)])
-        aux = iv[0] * _aux_direction(n, iv[1], iv[2])
+        aux = iv[0] * auxiliary_direction(n, iv[1], iv[2])
         np.testing.assert_allclose(frame.T @ aux, offset_from_iv(iv), atol=1e-9)
 
 
