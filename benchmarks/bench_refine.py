@@ -39,10 +39,21 @@ GOAL_RATIO = 1.25
 BASELINES = ("pahf", "fabrik", "crrik", "jacobian")
 SLOW_BASELINES = ("pso",)  # Paths 1-3 only
 HELD_OUT = (50, 100)  # paths of the second random set
+NAMED_PATHS = ("Path1", "Path2", "Path3")
 ITERATIONS = (0, 1, 2, 3, 4, 6)
 BUDGETS_US = (50.0, 75.0, 100.0, 150.0, 200.0)
 FIGURE_TOP = 1.6  # the figure's highest ratio
 FIGURE = FilePath(__file__).resolve().parents[1] / "docs" / "img" / "pahf_refine_tradeoff.png"
+
+
+def path_sets(robot) -> dict[str, list[Path]]:
+    """Paths 1-3 (``"paths13"``), the random set and the held-out set (``"random"``,
+    ``"held_out"``; module docstring) of ``robot``, step :data:`STEP_MM`."""
+    sets = {"paths13": [Path.from_pcc(robot, SIM3_PATHS[name], STEP_MM) for name in NAMED_PATHS]}
+    for key, indices in (("random", np.arange(RANDOM_PATHS)), ("held_out", np.arange(*HELD_OUT))):
+        params = sample_paths(robot, SEED, indices, EVALUATION_STREAM)
+        sets[key] = [Path.from_pcc(robot, p, STEP_MM) for p in params]
+    return sets
 
 
 def run(name: str, robot, path: Path, **options) -> tuple[float, np.ndarray, bool]:
@@ -130,13 +141,7 @@ def tradeoff_figure(curves: dict[str, list[dict]], out: FilePath) -> None:
 def main() -> int:
     start = time.perf_counter()
     robot = BUILTIN_ROBOTS["sim3"]
-    named = {name: Path.from_pcc(robot, SIM3_PATHS[name], STEP_MM) for name in SIM3_PATHS}
-    named.pop("Path4")
-    params = sample_paths(robot, SEED, np.arange(RANDOM_PATHS), EVALUATION_STREAM)
-    random_paths = [Path.from_pcc(robot, p, STEP_MM) for p in params]
-    params = sample_paths(robot, SEED, np.arange(*HELD_OUT), EVALUATION_STREAM)
-    held_out = [Path.from_pcc(robot, p, STEP_MM) for p in params]
-    sets = {"paths13": list(named.values()), "random": random_paths, "held_out": held_out}
+    sets = path_sets(robot)
 
     # The yardstick, once per path.
     optimum = {}
@@ -159,7 +164,7 @@ def main() -> int:
     errors, times, completed = optimum["paths13"]
     rows.insert(0, {"planner": "optimal", **summary(errors, errors, times, completed)})
     path_rows = [
-        {"planner": name, **{p: float(e) for p, e in zip(named, errors, strict=True)}}
+        {"planner": name, **{p: float(e) for p, e in zip(NAMED_PATHS, errors, strict=True)}}
         for name, errors in per_path.items()
     ]
 

@@ -13,7 +13,7 @@ Step times are thread CPU time (``time.thread_time``), each step the least of ``
 pooled median and p99 over a set's steps. That is lower than one run's wall time (bench_refine
 prints that), so compare settings with each other, not with the goal.
 
-    .venv/bin/python benchmarks/sweep_refine_defaults.py     # about 5 min
+    .venv/bin/python benchmarks/sweep_refine_defaults.py  # about 9 min (800 s loaded)
 """
 
 from __future__ import annotations
@@ -23,15 +23,13 @@ import sys
 import time
 
 import numpy as np
-from bench_refine import GOAL_RATIO, HELD_OUT, RANDOM_PATHS, SEED, STEP_MM, run
+from bench_refine import GOAL_RATIO, HELD_OUT, STEP_MM, path_sets, run
 
 from contiplan.experiments.tables import markdown_table
 from contiplan.kinematics.robot import BUILTIN_ROBOTS
-from contiplan.learning.sampling import EVALUATION_STREAM, sample_paths
 from contiplan.paths.path import Path
 from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import make_planner
-from contiplan.scenarios import SIM3_PATHS
 
 REPEATS = 3
 GRID = {
@@ -91,16 +89,7 @@ def sweep(robot, paths: list[Path], optimum: np.ndarray, settings: list[dict]) -
 def main() -> int:
     start = time.perf_counter()
     robot = BUILTIN_ROBOTS["sim3"]
-    named = [Path.from_pcc(robot, SIM3_PATHS[name], STEP_MM) for name in ("Path1", "Path2",
-                                                                          "Path3")]  # fmt: skip
-    draw = {
-        "random": np.arange(RANDOM_PATHS),
-        "held_out": np.arange(*HELD_OUT),
-    }
-    sets = {"paths13": named}
-    for key, indices in draw.items():
-        params = sample_paths(robot, SEED, indices, EVALUATION_STREAM)
-        sets[key] = [Path.from_pcc(robot, p, STEP_MM) for p in params]
+    sets = path_sets(robot)
     optimum = {key: np.array([run("optimal", robot, path)[0] for path in paths])
                for key, paths in sets.items()}  # fmt: skip
 
