@@ -262,24 +262,23 @@ def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[
     )  # fmt: skip
     label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
     label += "" if realtime is None else f", real-time {realtime}"
-    more = {"realtime": realtime}
     try:
         endpoint = process.stdout.readline().split()[3]
         load = _load()
         single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid,
-                              measure_rss=True, **more)  # fmt: skip
+                              measure_rss=True, realtime=realtime)  # fmt: skip
         rows = [_row(planner, f"1 x {args.rate:g} Hz{label}", single, f"{load} .. {_load()}")]
         if args.control:
             # One client alone at the multi-client rate: what that rate costs by itself (a
             # process that wakes every 10 ms finds its caches and the idle CPUs cold).
             load = _load()
             alone = _run_clients(endpoint, points, args.client_rate, args.duration, 1, False,
-                                 process.pid, **more)  # fmt: skip
+                                 process.pid, realtime=realtime)  # fmt: skip
             mode = f"1 x {args.client_rate:g} Hz alone{label}"
             rows.append(_row(planner, mode, alone, f"{load} .. {_load()}"))
         load = _load()
         runs = _run_clients(endpoint, points, args.client_rate, args.duration, args.clients,
-                            args.phase == "together", process.pid, **more)  # fmt: skip
+                            args.phase == "together", process.pid, realtime=realtime)  # fmt: skip
         mode = f"{args.clients} x {args.client_rate:g} Hz, {args.phase}{label}"
         rows.append(_row(planner, mode, runs, f"{load} .. {_load()}"))
         per_client = [
