@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench lint format clean clean-cache
+.PHONY: demo test explore bench lint format clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
 	$(BIN)/python -m pytest
+
+# The property tests with fresh random examples (make test draws the same ones every run).
+explore: $(VENV)/.installed-test
+	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest $$(grep -rl --include='*.py' '@given' tests)
 
 bench: $(VENV)/.installed-test
 	@for script in benchmarks/bench_*.py; do $(BIN)/python $$script || exit 1; done

@@ -1,14 +1,23 @@
-"""Shared fixtures and hypothesis strategies."""
+"""Shared fixtures, hypothesis strategies and profiles."""
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
 from hypothesis import strategies as st
 
 from contiplan.kinematics.robot import BUILTIN_ROBOTS, Robot
+
+# "repeatable" (the default, `make test`, CI): every run draws the same examples, so a commit
+# passes or fails the same way on every machine. "explore" (`make explore`): fresh random examples
+# each run, to hunt for new failures; a failure it finds becomes an @example of the test.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture

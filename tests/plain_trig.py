@@ -40,8 +40,10 @@ def segment(length: float, phi: float, theta: float) -> tuple[np.ndarray, np.nda
     rotation = _rz(phi) @ _ry(theta) @ _rz(-phi)
     if theta == 0.0:
         planar = np.array([0.0, 0.0, length])
-    else:  # 2 sin^2(theta/2) for 1 - cos(theta): no cancellation at small theta
-        planar = length / theta * np.array([2 * math.sin(theta / 2) ** 2, 0.0, math.sin(theta)])
+    else:  # 2 sin^2(theta/2) for 1 - cos(theta): no cancellation at small theta; each term
+        # divided by theta before the length multiplies it, so a subnormal theta cannot overflow
+        terms = np.array([2 * math.sin(theta / 2) ** 2 / theta, 0.0, math.sin(theta) / theta])
+        planar = length * terms
     return rotation, _rz(phi) @ planar
 
 

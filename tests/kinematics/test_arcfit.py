@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from contiplan.kinematics.arcfit import (
@@ -122,7 +122,11 @@ def test_the_fit_takes_its_sines_from_the_chord_exactly(rotation, chord, phi, th
 
 
 @settings(max_examples=200, deadline=None)
-@given(configs(), st.floats(0.2, 1.0), st.lists(st.floats(-1.0, 1.0), min_size=15, max_size=15))
+# tightness below 1: with zero noise a limit equal to the fitted value would be hit or not by
+# round-off, differently in the two fits
+@given(configs(), st.floats(0.2, 0.99), st.lists(st.floats(-1.0, 1.0), min_size=15, max_size=15))
+# found by CI: a subnormal lateral offset, a bend of 1e-311 rad, once overflowed the reference
+@example(np.array([5.0, 0.0, 0.0]), 0.99, [0.0] * 4 + [2.225073858507e-311] + [0.0] * 10)
 def test_the_fitted_chain_equals_the_plain_trigonometry_fit(config, tightness, noise):
     """fit_configuration_kernel (configuration, joints, frames, limit masks) equals the fit with
     the trigonometry of the angles (tests/plain_trig.py) to round-off, clamps included: the
@@ -144,8 +148,14 @@ def test_the_fitted_chain_equals_the_plain_trigonometry_fit(config, tightness, n
     fit_configuration_kernel(targets, robot.length_min, robot.length_max, robot.theta_max,
                              fitted, joints, frames, limits)  # fmt: skip
     np.testing.assert_array_equal(limits, expected[3])
+    # phi only as well as the bend defines it: its round-off grows as 1/theta, so the bending
+    # vectors theta (cos phi, sin phi) are compared, and phi alone where the bend is clear
+    bends = [q[2 * n :] * np.array([np.cos(q[n : 2 * n]), np.sin(q[n : 2 * n])])
+             for q in (fitted, expected[0])]  # fmt: skip
+    np.testing.assert_allclose(bends[0], bends[1], atol=1e-11)
+    clear = expected[0][2 * n :] > 1e-3
     phase = wrap_angle(fitted[n : 2 * n] - expected[0][n : 2 * n])
-    np.testing.assert_allclose(phase, 0.0, atol=1e-11)
+    np.testing.assert_allclose(phase[clear], 0.0, atol=1e-11)
     np.testing.assert_allclose(fitted[:n], expected[0][:n], rtol=1e-12)
     np.testing.assert_allclose(fitted[2 * n :], expected[0][2 * n :], atol=1e-12)
     np.testing.assert_allclose(joints, expected[1], atol=1e-10)
