@@ -73,6 +73,22 @@ def test_streaming_equals_batch(run):
     np.testing.assert_allclose(np.array(streamed), result.configs, rtol=0, atol=1e-9)
 
 
+def test_results_and_state_are_separate_arrays(run):
+    """A step's ``config`` is the caller's: scribbling into it, or into a read ``config_``,
+    changes neither the planner's state nor its next steps (pso, optimal and pahf-refine read
+    the previous configuration, which an aliased array would have let the caller change)."""
+    planner, path, result = run
+    planner.reset()
+    for k, point in enumerate(path.points[:4], start=1):
+        step = planner.step(point)
+        np.testing.assert_array_equal(planner.config_, step.config)
+        step.config[:] = 1e3
+        planner.config_[:] = -1e3
+        np.testing.assert_allclose(planner.config_, result.configs[k], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(planner.step(path.points[4]).config, result.configs[5],
+                               rtol=0, atol=1e-9)  # fmt: skip
+
+
 BAD_TARGETS = {
     "nan": [0.0, float("nan"), 100.0],
     "inf": [0.0, 0.0, float("inf")],

@@ -40,6 +40,19 @@ def test_steps_give_the_offline_track(sim3, planner):
     np.testing.assert_allclose([s.tip_error_mm for s in steps], offline.tip_error_mm, atol=1e-12)
 
 
+def test_a_returned_step_is_the_callers(sim3):
+    """Writing into a step's configuration changes neither the session's state, its recording
+    nor its next step."""
+    path = Path.from_pcc(sim3, SIM3_PATHS["Path3"], 2.0)
+    offline = make_planner("pahf-refine", sim3).track(path)
+    session = Session(sim3, "pahf-refine")
+    for point in path.points[:3]:
+        session.step(point).config[:] = 1e3
+    np.testing.assert_array_equal(session.config, offline.configs[3])
+    np.testing.assert_array_equal(session.step(path.points[3]).config, offline.configs[4])
+    np.testing.assert_array_equal(session.result().configs, offline.configs[:5])
+
+
 def test_follow_resamples_a_stream_as_track_resamples_a_csv_path(sim3):
     """A polyline given whole gives exactly the points and configurations of the offline run of
     that CSV path; given in two pieces (the boundary a vertex on a multiple of the step), each

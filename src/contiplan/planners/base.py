@@ -103,6 +103,8 @@ class Planner(abc.ABC):
     Attributes:
         robot: The robot planned for.
         tip_tolerance_mm: A step whose tip is farther than this from ``Q_k`` did not reach it.
+        config_: The current configuration (3n,), a copy of the planner's own (a step's
+            ``StepResult.config`` is the caller's too): writing into either moves nothing.
         track_points_: The path points ``Q_1..Q_k`` since the reset, kept by the planners whose
             step needs the whole track ``Gamma_k`` (``pso``, ``optimal``: their ``_step``
             appends its target); empty for the others, whose memory does not grow with the run.
@@ -123,6 +125,15 @@ class Planner(abc.ABC):
     def params(self) -> dict[str, Any]:
         """The planner's options as JSON-ready values."""
 
+    @property
+    def config_(self) -> np.ndarray:
+        """The current configuration (3n,), a copy."""
+        return self._current.copy()
+
+    @config_.setter
+    def config_(self, config: np.ndarray) -> None:
+        self._current = np.array(config, dtype=_FLOAT)
+
     def reset(self, config: np.ndarray | None = None) -> None:
         """Start from ``config`` (3n,), default the robot's initial configuration.
 
@@ -130,13 +141,13 @@ class Planner(abc.ABC):
         """
         start = self.robot.initial_config() if config is None else check_config(self.robot, config)
         self.initial_config_ = start.copy()
-        self.config_ = start.copy()
+        self.config_ = start
         self.track_points_: list[np.ndarray] = []
 
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
         result = self._step(checked_target(target)[0])
-        self.config_ = result[0]
+        self._current = result[0].copy()  # the result's configuration is the caller's
         return result
 
     @abc.abstractmethod
@@ -189,7 +200,8 @@ class JointStatePlanner(Planner):
     It keeps the limits and the chain state the kernels work on packed in one array, with a
     named view for each part (:func:`chain_views`): a kernel called from Python pays about 0.1 us
     for every array it takes, so a streaming step's kernel takes the packed one. ``reset`` puts
-    the configuration there and computes its joints and frames.
+    the configuration there and computes its joints and frames; ``config_`` copies it when read,
+    so a step keeps no copy besides the one it returns.
 
     Args:
         robot: The robot.
@@ -230,10 +242,21 @@ class JointStatePlanner(Planner):
         self.__dict__.update(state)
         self._chain_views(self.robot.n)
 
-    def reset(self, config: np.ndarray | None = None) -> None:
-        super().reset(config)
-        self._config[:] = self.config_
+    @property
+    def config_(self) -> np.ndarray:
+        """The current configuration (3n,): a copy of the kernels' working one, ``_config``."""
+        return self._config.copy()
+
+    @config_.setter
+    def config_(self, config: np.ndarray) -> None:
+        # Planner.reset's: put the chain at ``config`` (3n,).
+        self._config[:] = config
         forward_kinematics_kernel(self._config, self._joints, self._frames)
+
+    def step(self, target: np.ndarray) -> StepResult:
+        """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
+        # The state is ``_config``, which ``_step`` returns a copy of: nothing to keep.
+        return self._step(checked_target(target)[0])
 
     @property
     def joint_points_(self) -> np.ndarray:
@@ -359,7 +382,7 @@ def track(
     planner.reset(config)
     planner.step(path.points[0])
     planner.reset(config)
-    configs = [planner.config_.copy()]
+    configs = [planner.config_]
     times = []
     status = "ok"
     stop = None

@@ -286,7 +286,7 @@ class PAHF(JointStatePlanner):
         if not finite:
             x, y, z = checked_target(target)[1]  # raises the error
         tip_error, limited = _chain_step(self._chain, self._n, x, y, z)
-        self.config_ = config = self._config.copy()
+        config = self._config.copy()
         if limited or not tip_error <= self.tip_tolerance_mm:
             return self._result(config, tip_error, limited)
         return _new_tuple(StepResult, (config, tip_error, _OK, self._no_limits, math.nan))

@@ -186,8 +186,9 @@ class PAHFRefine(PAHF):
         self.iterations_: list[int] = []
         self.explored_: list[bool] = []
         self._explore_next = 0
-        # backbone scratch of the clearance check, allocated once
+        # backbone scratch of the clearance check and the previous configuration, allocated once
         self._clearance_samples = np.empty((n * CLEARANCE_SAMPLES, 3))
+        self._previous = np.empty(3 * n)
 
     def __getstate__(self) -> dict[str, Any]:
         # copy.deepcopy and pickle: the compiled work record is rebuilt from the arrays.
@@ -215,6 +216,8 @@ class PAHFRefine(PAHF):
         start = time.perf_counter()
         track = self._track
         track.append(target)
+        previous = self._previous
+        previous[:] = self._config  # PAHF's update below overwrites it
         warm = super()._step(target)
         if self.iterations == 0:
             return warm
@@ -245,7 +248,7 @@ class PAHFRefine(PAHF):
                 # A limit kept PAHF's tip off Q_k: put it back on without iterations, else one
                 # slow step would end the run.
                 iterations, budget_s = 0, math.inf
-        report = refine_step_kernel(self._refine_work(), config, self.config_, target,
+        report = refine_step_kernel(self._refine_work(), config, previous, target,
                                     track.count, explore, iterations, budget_s)  # fmt: skip
         deviation, tip_error = report.deviation_mm, report.tip_error_mm
         if self.scene is not None and not self._keeps_clearance(config, warm.config):

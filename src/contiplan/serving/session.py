@@ -214,7 +214,7 @@ class Session:
 
             check_start_clearance(self.robot, start, self.scene)
         self.planner.reset(start)
-        self._start = self.planner.config_.copy()
+        self._start = self.planner.config_
         if self._setpoints is not None:
             self._setpoints.reset(self.actuators(self._start))
         self._track = _Track(self._start, SAMPLES_PER_SEGMENT)
@@ -287,7 +287,7 @@ class Session:
         began = clock()
         result = self.planner.step(point)
         elapsed = clock() - began
-        config = np.array(result.config, dtype=float)
+        config = np.asarray(result.config, dtype=float)  # the caller's (Planner.step)
         outcome, limits = step_outcome(result)
         self._points.append(point)
         forward_kinematics_kernel(config, self._joints, self._frames)
@@ -303,7 +303,8 @@ class Session:
         self._times.append(elapsed)
         self._outcomes.append((outcome, limits))
         self._last_point = point
-        return self._step_record(point, (config, tip_error, deviation), outcome, limits)
+        # the recording keeps ``config``; the step returned gets its own
+        return self._step_record(point, (config.copy(), tip_error, deviation), outcome, limits)
 
     def _step_record(
         self,
