@@ -95,6 +95,31 @@ def test_a_socket_session_gives_the_offline_track(planner, busy_poll_s):
         thread.join(10)
 
 
+def test_reset_with_a_config_and_resampled_step_many_over_the_socket():
+    """``reset`` with a configuration starts there (the track laid from its body), as an
+    offline ``track`` from it; ``step_many`` with ``resample`` is a session's ``follow``."""
+    server, thread = _start(planner="pahf-refine")
+    try:
+        robot = server._session_options["robot"]
+        path = Path.from_pcc(robot, SIM3_PATHS["Path3"], 2.0)
+        start = make_planner("pahf-refine", robot).track(path).configs[10]
+        rest = Path(path.points[10:], path.points[9], path.step_mm, "Path3 from step 10")
+        offline = make_planner("pahf-refine", robot).track(rest, config=start)
+        polyline = [[0.0, 0.0, 170.0], [0.0, 7.0, 180.0], [3.0, 9.0, 185.5]]
+        followed = Session(robot, "pahf-refine").follow(polyline)
+        with Client(server.endpoint) as client:
+            assert client.reset(start)["config"] == start.tolist()
+            configs = [start.tolist()] + [s["config"] for s in client.step_many(rest.points)]
+            assert np.array_equal(configs, offline.configs)
+            client.reset()
+            steps = client.step_many(polyline, resample=True)
+            assert len(steps) == len(followed) > len(polyline)
+            assert np.array_equal([s["config"] for s in steps], [s.config for s in followed])
+    finally:
+        server.stop()
+        thread.join(10)
+
+
 def test_bad_requests_get_one_line_errors_and_the_session_survives(server):
     """Malformed JSON, unknown ops and fields, NaN/inf, booleans, wrong lengths: each is
     answered by {"ok": false, "error": one line}; nothing is stepped; then a step works."""
