@@ -189,15 +189,14 @@ def _table_fields(section: str) -> set[str]:
 
 
 def test_result_file_example_is_what_the_command_writes(tmp_path, capsys):
-    """The example file: same fields (``stop`` aside), same values except the step times."""
+    """The example file: same fields, same values except the step times."""
     (example,) = _examples("result-file")
     out = tmp_path / "r.json"
     assert main(["track", *example["command"], "--out", str(out)]) == 0
     capsys.readouterr()
     written = json.loads(out.read_text())
     documented = dict(example["file"])
-    # Readers accept files with and without the planned `stop` (null for a completed run).
-    assert written.pop("stop", None) is None
+    assert documented["stop"] is None and written["stop"] is None  # a completed run
     assert set(documented) == set(written)
     assert set(documented["step_time_s"]) == set(written["step_time_s"]) == {"median", "p99", "max"}
     assert all(v > 0 for v in written["step_time_s"].values())
@@ -205,8 +204,8 @@ def test_result_file_example_is_what_the_command_writes(tmp_path, capsys):
         _assert_same(documented[key], written[key], key)
     assert documented["planner"]["name"] == written["planner"]["name"]
     assert written["planner"]["params"]["iv"] == documented["planner"]["params"]["iv"]
-    # The field table lists every field written, and the planned `stop`.
-    assert _table_fields(_section("Result file")) == set(documented) | {"stop"}
+    # The field table lists every field written.
+    assert _table_fields(_section("Result file")) == set(documented)
 
 
 def test_scene_fields_are_documented(sim3):
