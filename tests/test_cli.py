@@ -260,3 +260,16 @@ def test_planner_options_reach_the_planner(tmp_path):
     assert main([*args, "--param", "particles=6", "--param", "iterations=4"]) == 0
     params = json.loads((tmp_path / "r.json").read_text())["planner"]["params"]
     assert params["particles"] == 6 and params["iterations"] == 4
+
+
+def test_python_dash_m_contiplan_is_the_command_line(tmp_path):
+    """``python -m contiplan`` runs the command line: a run writes its file, bad input exits 2."""
+    out = tmp_path / "r.json"
+    args = [sys.executable, "-m", "contiplan", "track", "--robot", "sim3", "--path", "pcc:4,0,0"]
+    run = {"capture_output": True, "text": True, "timeout": 300, "check": False}
+    done = subprocess.run([*args, "--planner", "pahf", "--out", str(out)], **run)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())["stop"] is None
+    bad = subprocess.run([*args, "--planner", "nope", "--out", str(tmp_path / "x.json")], **run)
+    assert bad.returncode == 2 and "unknown planner" in bad.stderr
+    assert not (tmp_path / "x.json").exists()
