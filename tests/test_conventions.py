@@ -236,9 +236,10 @@ def _anchors() -> set[str]:
 
 
 def _repository_files() -> list[FilePath]:
-    files = [ROOT / "README.md", ROOT / "Makefile", ROOT / "pyproject.toml"]
+    files = [ROOT / "README.md", ROOT / "Makefile", ROOT / "pyproject.toml", ROOT / ".ci" / "run"]
     patterns = [("docs", "*.md"), ("src", "*.py"), ("src", "*.toml"), ("tests", "*.py"),
-                ("benchmarks", "*.py"), ("examples", "*.py")]  # fmt: skip
+                ("benchmarks", "*.py"), ("examples", "*.py"), ("examples", "*.toml"),
+                ("examples", "*.c"), ("examples", "*.md")]  # fmt: skip
     for folder, pattern in patterns:
         files.extend(sorted((ROOT / folder).rglob(pattern)))
     return [f for f in files if f.is_file()]
