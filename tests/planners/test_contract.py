@@ -116,6 +116,20 @@ def test_bad_targets_are_refused_and_change_nothing(run, case):
     np.testing.assert_allclose(planner.step(path.points[1]).config, result.configs[2], atol=1e-9)
 
 
+def test_steps_are_numbered_from_the_reset(run):
+    """``StepResult.step`` is ``k`` on the k-th step since the reset (the path point ``Q_k``, as
+    a run's ``Stop.step`` counts); a refused target is no step, and a reset starts again at 1."""
+    planner, path, result = run
+    planner.reset()
+    numbers = [planner.step(point).step for point in path.points[:2]]
+    with pytest.raises(ConfigurationError):
+        planner.step(BAD_TARGETS["nan"])
+    numbers.append(planner.step(path.points[2]).step)
+    assert numbers == [1, 2, 3]
+    planner.reset(result.configs[3])
+    assert planner.step(path.points[3]).step == 1
+
+
 def test_a_copy_steps_on_like_the_original(run):
     """copy.deepcopy of a planner mid-path continues exactly as the original (its work arrays
     are its own, still views of one packed chain where the planner keeps one)."""

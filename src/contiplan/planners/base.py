@@ -43,6 +43,9 @@ class StepResult(NamedTuple):
         deviation_mm: ``d_k`` of the answer, mm, when the planner measured it exactly as
             :mod:`contiplan.metrics` does (``SAMPLES_PER_SEGMENT`` samples a segment, the track
             since its reset), so that a caller need not measure it again; NaN when it did not.
+        step: The 1-based index ``k`` of this step among the planner's steps since its reset
+            (the path point ``Q_k`` it was for, as :attr:`Stop.step`); 0 only on a result built
+            outside :meth:`Planner.step`.
     """
 
     config: np.ndarray
@@ -50,11 +53,21 @@ class StepResult(NamedTuple):
     outcome: Outcome
     limit_flags: np.ndarray
     deviation_mm: float = math.nan
+    step: int = 0
 
     @property
     def limit(self) -> str:
         """Prose for people: which limits the answer sits on (empty when none)."""
         return describe_limits(self.limit_flags)
+
+
+# StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us a step)
+new_tuple = tuple.__new__
+
+
+def numbered(result: StepResult, step: int) -> StepResult:
+    """``result`` with its :attr:`StepResult.step` set to ``step``."""
+    return new_tuple(StepResult, (*result[:5], step))
 
 
 class PlannerInputs(NamedTuple):
@@ -142,13 +155,15 @@ class Planner(abc.ABC):
         start = self.robot.initial_config() if config is None else check_config(self.robot, config)
         self.initial_config_ = start.copy()
         self.config_ = start
+        self._steps = 0
         self.track_points_: list[np.ndarray] = []
 
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
         result = self._step(checked_target(target)[0])
         self._current = result[0].copy()  # the result's configuration is the caller's
-        return result
+        self._steps += 1
+        return numbered(result, self._steps)
 
     @abc.abstractmethod
     def _step(self, target: np.ndarray) -> StepResult:
@@ -256,7 +271,9 @@ class JointStatePlanner(Planner):
     def step(self, target: np.ndarray) -> StepResult:
         """Move the tip to the next path point ``target`` (3,), mm; returns the update."""
         # The state is ``_config``, which ``_step`` returns a copy of: nothing to keep.
-        return self._step(checked_target(target)[0])
+        result = self._step(checked_target(target)[0])
+        self._steps += 1
+        return numbered(result, self._steps)
 
     @property
     def joint_points_(self) -> np.ndarray:

@@ -29,6 +29,7 @@ from contiplan.planners.base import (
     StepResult,
     chain_views,
     checked_target,
+    new_tuple,
 )
 from contiplan.planners.outcome import Outcome
 from contiplan.planners.registry import register
@@ -45,7 +46,6 @@ _NORMAL_RHO = 1e-150
 MAX_K_L = 1e6
 MAX_IV_ANGLE = 1e3
 
-_new_tuple = tuple.__new__
 _OK = Outcome.OK
 
 
@@ -287,9 +287,12 @@ class PAHF(JointStatePlanner):
             x, y, z = checked_target(target)[1]  # raises the error
         tip_error, limited = _chain_step(self._chain, self._n, x, y, z)
         config = self._config.copy()
+        self._steps += 1
         if limited or not tip_error <= self.tip_tolerance_mm:
-            return self._result(config, tip_error, limited)
-        return _new_tuple(StepResult, (config, tip_error, _OK, self._no_limits, math.nan))
+            return self._result(config, tip_error, limited, self._steps)
+        return new_tuple(
+            StepResult, (config, tip_error, _OK, self._no_limits, math.nan, self._steps)
+        )
 
     def _step(self, target: np.ndarray) -> StepResult:
         tip_error, limited = _chain_step(self._chain, self._n, *target.tolist())
@@ -299,12 +302,14 @@ class PAHF(JointStatePlanner):
             tip_error = float(np.linalg.norm(self._joints[-1] - target))
         return self._result(self._config.copy(), tip_error, limited)
 
-    def _result(self, config: np.ndarray, tip_error: float, limited: bool) -> StepResult:
-        """The step's result: ``config`` (3n,) the caller's, ``tip_error`` mm, limits hit."""
+    def _result(
+        self, config: np.ndarray, tip_error: float, limited: bool, step: int = 0
+    ) -> StepResult:
+        """The step's result: ``config`` (3n,) the caller's, ``tip_error`` mm, limits hit,
+        the step's index (numbered by :meth:`Planner.step` when 0)."""
         flags = self._limit_codes.astype(np.int64) if limited else self._no_limits
         if tip_error <= self.tip_tolerance_mm:
             outcome = _OK
         else:
             outcome = Outcome.LIMIT if limited else Outcome.NOT_CONVERGED
-        # StepResult(...) without the Python-level __new__ of a NamedTuple (0.1-0.2 us)
-        return _new_tuple(StepResult, (config, tip_error, outcome, flags, math.nan))
+        return new_tuple(StepResult, (config, tip_error, outcome, flags, math.nan, step))

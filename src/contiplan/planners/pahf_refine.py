@@ -38,11 +38,11 @@ from contiplan.planners._refine_kernels import (
     refine_step_kernel,
 )
 from contiplan.planners._refine_track import GrowingTrack
-from contiplan.planners.base import PlannerInputs, StepResult
+from contiplan.planners.base import PlannerInputs, StepResult, new_tuple
 from contiplan.planners.objective import initial_backbone
 from contiplan.planners.options import check_integer, check_nonnegative, check_positive
 from contiplan.planners.outcome import step_outcome
-from contiplan.planners.pahf import _OK, DEFAULT_IV, PAHF, _new_tuple
+from contiplan.planners.pahf import _OK, DEFAULT_IV, PAHF
 from contiplan.planners.registry import register
 
 DEFAULT_ITERATIONS = 2
@@ -273,8 +273,8 @@ class PAHFRefine(PAHF):
             )
         # The tip misses Q_k only where a limit kept PAHF's off it: report PAHF's flags then.
         if tip_error <= self.tip_tolerance_mm:
-            return _new_tuple(
-                StepResult, (config.copy(), tip_error, _OK, self._no_limits, deviation)
+            return new_tuple(
+                StepResult, (config.copy(), tip_error, _OK, self._no_limits, deviation, 0)
             )
         flags = warm.limit_flags
         return StepResult(
