@@ -38,7 +38,9 @@ server and for the clients together: unlike round trips, it hardly depends on th
 A first pair of rows per planner is the server's own work for a step request in this process,
 without a socket, in CPU time (``time.thread_time``, which load on other cores does not
 inflate): the whole request (decode, planner step, tip error, exact deviation, encode), and
-the planner's step alone. The load average (``os.getloadavg``) is printed with every row: on a
+the planner's step alone; ``--evict-mb MB`` adds the same pair with MB written before each
+request (outside the timing), which evicts the caches as other work during an idle gap may.
+The load average (``os.getloadavg``) is printed with every row: on a
 shared machine, figures measured under load are upper bounds.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_serve.py --duration 60``.
@@ -358,9 +360,12 @@ def _row(planner: str, mode: str, runs: list[dict], load: str) -> dict:
     return row
 
 
-def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]:
+def _in_process(planner: str, points: np.ndarray, duration: float, evict_mb: float = 0.0
+                ) -> list[dict]:  # fmt: skip
     """The server's CPU time for a step request (decode, session step, encode), no socket, and
-    the planner's step alone."""
+    the planner's step alone; with ``evict_mb``, also after writing that many MB before each
+    request (outside the timing; more than the last-level cache evicts it), as other work
+    during an idle gap may."""
     from contiplan.serving.server import Server
 
     server = Server("sim3", planner, bind="tcp://127.0.0.1:*")
@@ -378,24 +383,31 @@ def _in_process(planner: str, points: np.ndarray, duration: float) -> list[dict]
     server.clients[b"bench"].session.planner.step = timed_step
     requests = [json.dumps({"op": "step", "target": p.tolist(), "id": k}).encode()
                 for k, p in enumerate(points)]  # fmt: skip
-    times, errors = [], 0
-    load = _load()
-    deadline = time.perf_counter() + duration
-    while time.perf_counter() < deadline:
-        server.respond(b"bench", b'{"op": "reset"}')
-        for request in requests:
-            start = clock()
-            reply = server.respond(b"bench", request)
-            times.append(clock() - start)
-            errors += not reply.startswith(b'{"ok": true')
-    load = f"{load} .. {_load()}"
-    counts = {"lost": 0, "disorder": 0, "late": 0}
-    whole = {**counts, "errors": errors, "times": np.array(times)}
-    alone = {**counts, "errors": 0, "times": np.array(planner_times)}
-    return [
-        _row(planner, "in process, CPU time: whole request", [whole], load),
-        _row(planner, "in process, CPU time: planner step", [alone], load),
-    ]
+    rows, buffers = [], [None] + ([np.zeros(int(evict_mb * 2**20) // 8)] if evict_mb > 0 else [])
+    for evict in buffers:
+        times, errors = [], 0
+        planner_times.clear()
+        load = _load()
+        deadline = time.perf_counter() + duration
+        while time.perf_counter() < deadline:
+            server.respond(b"bench", b'{"op": "reset"}')
+            for request in requests:
+                if evict is not None:
+                    np.add(evict, 1.0, out=evict)
+                start = clock()
+                reply = server.respond(b"bench", request)
+                times.append(clock() - start)
+                errors += not reply.startswith(b'{"ok": true')
+        load = f"{load} .. {_load()}"
+        counts = {"lost": 0, "disorder": 0, "late": 0}
+        whole = {**counts, "errors": errors, "times": np.array(times)}
+        alone = {**counts, "errors": 0, "times": np.array(planner_times)}
+        mode = "in process" + ("" if evict is None else f", {evict_mb:g} MB written before each")
+        rows += [
+            _row(planner, f"{mode}, CPU time: whole request", [whole], load),
+            _row(planner, f"{mode}, CPU time: planner step", [alone], load),
+        ]
+    return rows
 
 
 # --client-mode: the multi-client runs, by whether their sessions share one process.
@@ -468,6 +480,11 @@ def main(argv: list[str] | None = None) -> int:
         help="the multi-client run's sessions each in a process of its own, all in one "
         "process, or both runs (default)",
     )  # fmt: skip
+    parser.add_argument(
+        "--evict-mb", type=float, default=0.0, metavar="MB",
+        help="also the in-process rows with MB written before each request (e.g. 64, twice the "
+        "last-level cache here): what a request costs with its caches cold (default: off)",
+    )  # fmt: skip
     parser.add_argument("--planners", default="pahf,pahf-refine", help="comma-separated")
     parser.add_argument(
         "--busy-poll-ms", default="0", help="server --busy-poll-ms values, comma-separated (0)"
@@ -488,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
     load_before = _load()
     rows, per_client = [], []
     for planner in args.planners.split(","):
-        rows += _in_process(planner, points, min(args.duration, 10.0))
+        rows += _in_process(planner, points, min(args.duration, 10.0), args.evict_mb)
         for busy_ms in args.busy_poll_ms.split(","):
             served, clients = _served_rows(planner, busy_ms, points, args)
             rows += served
