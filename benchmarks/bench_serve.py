@@ -6,42 +6,43 @@ Clients are processes (multiprocessing, spawn), so they share no interpreter loc
 server. A client session has a REQ socket; it sends one ``step`` every 1/rate s for
 ``--duration`` s (Path3 of sim3 over and over, a ``reset`` after each pass, since no robot
 follows a path for 60 s; resets are not timed) and times each round trip from just before the
-send to just after the reply is read (requests are written before, replies decoded after, by
-msgspec, and the process collects no garbage meanwhile). Every reply must arrive (1 s
-timeout), be ``ok`` and carry its request's id and the next step number (none lost, none out
-of order).
+send to just after the reply is read (requests are written before the clock starts, replies
+decoded by msgspec after it stops, and no garbage is collected during the run). Every reply must
+arrive (1 s timeout), be ``ok`` and carry its request's id and the next step number (none lost,
+none out of order).
 
-Rows: one client at ``--rate``; then ``--clients`` clients at ``--client-rate`` each, started
-at once and, by default, staggered: client i's ticks are offset by i/(clients * rate) s, so the
-server sees evenly spaced requests, as from controllers running on their own clocks
-(``--phase together`` sends every client's request at the same instant instead: the worst
-case, where a request waits for the others ahead of it). ``--control`` adds one client alone at
+Rows: one client at ``--rate``; then ``--clients`` clients at ``--client-rate`` each, started at
+once and, by default, staggered: client i's ticks are offset by i/(clients * rate) s, so the
+server sees evenly spaced requests, as from controllers running on their own clocks (``--phase
+together`` sends every client's request at the same instant instead: the worst case, where a
+request waits for the others ahead of it). ``--control`` adds one client alone at
 ``--client-rate`` between them: on this machine a client that wakes every 10 ms finds its caches
-and the idle CPUs cold, so its round trips are slower than at 1 kHz whatever the server does; the
-ten clients compare with that row. The multi-client run is made with every client session a
+and the idle CPUs cold, so its round trips are slower than at 1 kHz whatever the server does;
+the ten clients compare with that row. The multi-client run is made with every client session a
 process of its own, and again with all of them in one process (``--client-mode``: both by
 default, ``processes`` or ``one-process``): that process sends each session's request at its
 tick and takes the replies as they come (a ``select`` on the awaited sockets), so the server
-sees the same requests at the same times from as many sockets, and what the ten client
-processes themselves cost (ten interpreters waking every 10 ms on the server's cores) is told
-apart from the server's share. A session's request sent late because the process was busy
-with another session's reply at its tick is timed from its tick, not its send (``from_tick``
-counts them), so one process never flatters; the p99 of every send's lag after its tick says
-how punctual the clients were. ``--realtime-priority N`` runs the server
-(``serve --realtime-priority N``) and every client at SCHED_FIFO priority N, as real-time
-controllers would run (root or CAP_SYS_NICE). Multi-client rows pool every client's
-round trips; a second table gives each client's own median and p99. The server's resident size
-is read from /proc after the first second and at the end of the single-client run. CPU time a
-request (user and system, all threads, from /proc and ``time.process_time``) is given for the
-server and for the clients together: unlike round trips, it hardly depends on the load.
+sees the same requests at the same times from as many sockets, and what the ten client processes
+themselves cost (ten interpreters waking every 10 ms on the server's cores) is told apart from
+the server's share. There a request is timed from the later of its tick and the end of the
+process's last wait, not from its send, so what the process did for other sessions meanwhile
+never shortens a round trip (``from_tick`` counts those whose tick came while the process was
+busy); the p99 of every send's lag after its tick says how punctual the clients were.
+``--realtime-priority N`` runs the server (``serve --realtime-priority N``) and every client at
+SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE). Multi-client
+rows pool every client's round trips; a second table gives each client's own median and p99. The
+server's resident size is read from /proc after the first second and at the end of the
+single-client run. CPU time a request (user and system, all threads, from /proc and
+``time.process_time``) is given for the server and for the clients together: unlike round trips,
+it hardly depends on the load.
 
 A first pair of rows per planner is the server's own work for a step request in this process,
 without a socket, in CPU time (``time.thread_time``, which load on other cores does not
-inflate): the whole request (decode, planner step, tip error, exact deviation, encode), and
-the planner's step alone; ``--evict-mb MB`` adds the same pair with MB written before each
-request (outside the timing), which evicts the caches as other work during an idle gap may.
-The load average (``os.getloadavg``) is printed with every row: on a
-shared machine, figures measured under load are upper bounds.
+inflate): the whole request (decode, planner step, tip error, exact deviation, encode), and the
+planner's step alone; ``--evict-mb MB`` adds the same pair with MB written before each request
+(outside the timing), which evicts the caches as other work during an idle gap may. The load
+average (``os.getloadavg``) is printed with every row: on a shared machine, figures measured
+under load are upper bounds.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_serve.py --duration 60``.
 """
@@ -144,14 +145,14 @@ class _Session:
         self._send(_RESET)
         self.start = None
 
-    def step(self, tick: float, behind: bool) -> None:
-        """Send the next step request, for ``tick``; timed from ``tick`` when ``behind``."""
+    def step(self, tick: float, since: float | None = None) -> None:
+        """Send the next step request, for ``tick``; timed from ``since`` if given, else from
+        the send."""
         sent = self._send(self.requests[self.k])
         lag = sent - tick
         self.lags.append(lag)
         self.counts["late"] += lag > self.period
-        self.counts["from_tick"] += behind
-        self.start = tick if behind else sent
+        self.start = sent if since is None else since
 
     def receive(self, block: bool) -> bool:
         """Take the awaited reply (waiting for it up to REPLY_TIMEOUT_MS with ``block``);
@@ -202,7 +203,7 @@ class _Session:
         if self.k == len(self.requests):
             self.reset()
         elif self.owed:  # it waited for its own reply, as any REQ client does: timed from now
-            self.step(self.owed.popleft(), False)
+            self.step(self.owed.popleft())
 
 
 def _client(endpoint: str, requests: list[bytes], rate: float, duration: float,
@@ -216,13 +217,14 @@ def _client(endpoint: str, requests: list[bytes], rate: float, duration: float,
 
     A round trip is timed from just before the send to just after the reply is read. A
     session whose own reply is awaited at its tick sends when it comes (a REQ socket can do no
-    other), timed from that send. A process of several sessions may be busy with another
-    session's reply when a tick comes and send late: such a step is timed from its tick,
-    which counts the delay as the server's queue would have (``from_tick``); one sent late
-    because the process's sleep ran past the tick is timed from its send, as in a process of
-    its own. A process waits in one blocking receive when it awaits one reply and its next tick
-    is that session's (always, with one session), else in ``select`` on the awaited sockets
-    until the next tick."""
+    other), timed from that send. In a process of several sessions, a step is timed from the
+    later of its tick and the end of the process's last wait (sleep, receive or select), so
+    what the process did for other sessions meanwhile (a reply taken, requests sent) never
+    shortens its round trip (``from_tick`` counts the steps whose tick came while the process
+    was busy); a sleep that ran past the tick is not counted, as in a process of its own. A
+    process waits in one blocking receive when it awaits one reply and its next tick is that
+    session's (always, with one session), else in ``select`` on the awaited sockets until the
+    next tick."""
     if realtime is not None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
     import zmq
@@ -256,8 +258,12 @@ def _client(endpoint: str, requests: list[bytes], rate: float, duration: float,
             session, j = sessions[i], j + 1
             if session.sent is not None:
                 session.owed.append(tick)
-            else:  # behind: the tick came after the last wait, while the process was busy
-                session.step(tick, several and tick > woke)
+            elif several:
+                session.counts["from_tick"] += tick > woke  # it came while the process was busy
+                session.step(tick, max(tick, woke))
+                now = clock()
+            else:
+                session.step(tick)
                 now = clock()
         awaited = [session for session in sessions if session.sent is not None]
         if not awaited and j == ticks:
