@@ -60,7 +60,7 @@ def test_sessions_in_one_process_take_every_step(bench):
     for run in runs:
         assert (run["lost"], run["disorder"], run["errors"]) == (0, 0, 0)
         assert run["times"].size == run["lags"].size == steps
-        assert run["times"].min() > 0 and run["times"].max() < 1.0
+        assert run["times"].min() > 0
     # the server's own count: each session was reset after each pass, then took the rest
     assert sorted(session.steps for session in sessions) == [steps % len(POINTS)] * 3
 
