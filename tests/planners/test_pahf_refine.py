@@ -402,6 +402,29 @@ def test_nearest_search_matches_brute_force():
     np.testing.assert_allclose(local_residuals[top], residuals[top], atol=1e-9)
 
 
+def test_bounded_nearest_search_stops_at_the_first_sample_not_below():
+    """With a bound the local search says whether every distance is below it, stops at the
+    first one that is not, and writes each searched sample's values as without a bound."""
+    rng = np.random.default_rng(4)
+    track = _random_track(rng, 200)
+    samples = rng.uniform([-15, -15, -10], [15, 15, 150], (60, 3))
+    start = rng.integers(0, track.count - 1, 60)
+    full = start.copy(), np.empty(60), np.empty((60, 3))
+    assert local_nearest_kernel(samples, track.vertices, track.count, *full)
+    distances = np.sqrt(full[1])
+    for bound in (distances.max() * 1.01, distances.max(), np.median(distances), 0.0):
+        hints, dist2, residuals = start.copy(), np.full(60, -1.0), np.full((60, 3), np.nan)
+        below = local_nearest_kernel(samples, track.vertices, track.count, hints, dist2,
+                                     residuals, bound)  # fmt: skip
+        assert below == bool(np.all(distances < bound))
+        # searched: up to the first sample not below the bound, all of them when below
+        searched = 60 if below else int(np.argmax(~(distances < bound))) + 1
+        assert np.array_equal(dist2[:searched], full[1][:searched])
+        assert np.array_equal(hints[:searched], full[0][:searched])
+        assert np.array_equal(residuals[:searched], full[2][:searched])
+        assert np.all(dist2[searched:] == -1.0)
+
+
 def test_exact_max_with_tied_bounds():
     """Every sample twice (their bounds tie): the exact maximum is still the brute-force one."""
     rng = np.random.default_rng(5)

@@ -726,11 +726,15 @@ def restore_tip_kernel(it, target, limits, m, steps):
 
 
 @refine_jit
-def evaluate_kernel(it, target, limits, m, track):
+def evaluate_kernel(it, target, limits, m, track, bound):
     """Set the iterate ``it`` to its ``x`` (clamped): tip arc, frames, samples, local distances
     to ``track`` (``Gamma_k``, a :class:`~contiplan.planners.objective.StepReference`).
 
-    Returns False (the rest of the iterate is then stale) when the tip arc breaks a limit.
+    Returns False (the rest of the iterate is then stale) when the tip arc breaks a limit, or
+    when a sample's distance is not below ``bound`` (mm; ``np.inf``: every distance is
+    computed): a trial that must beat ``bound`` is then rejected as soon as one sample shows it
+    cannot (:func:`~contiplan.planners._refine_track.local_nearest_kernel`), with the
+    same outcome as from all of its distances.
     """
     x, config, q, wr, wo = it.x, it.config, it.q, it.world_r, it.world_o
     lr, lp, ldr, ldp = it.local_r, it.local_p, it.local_dr, it.local_dp
@@ -766,9 +770,8 @@ def evaluate_kernel(it, target, limits, m, track):
             config_to_curvature_kernel(config, q)
             chain_iterate_kernel(it)
     positions_kernel(q, m, wr, wo, it.samples)
-    local_nearest_kernel(it.samples, track.vertices, track.count, it.hints, it.dist2,
-                         it.residuals)  # fmt: skip
-    return True
+    return local_nearest_kernel(it.samples, track.vertices, track.count, it.hints, it.dist2,
+                                it.residuals, bound)  # fmt: skip
 
 
 @refine_jit
@@ -1104,7 +1107,8 @@ def minimax_iteration_kernel(it, trial, search, target, limits, m, track, option
         trial.config[:] = config
         trial.hints[:] = hints
         search.evals += 1
-        if evaluate_kernel(trial, target, limits, m, track) and inner_max(trial) < top:
+        # (The second test only matters where ``top`` is not finite.)
+        if evaluate_kernel(trial, target, limits, m, track, top) and inner_max(trial) < top:
             accepted = True
             break
         lam = min(lam * 8.0, _LAMBDA_MAX)
@@ -1169,7 +1173,7 @@ def refine_finish_kernel(it, warm_config, warm_hints, search, warm, full, target
         if not full:
             it.config[:] = warm_config
             it.x[:] = search.best_x
-        if full or evaluate_kernel(it, target, limits, m, track):
+        if full or evaluate_kernel(it, target, limits, m, track, np.inf):
             refined = exact_max(it, track)
             if refined < warm:
                 return refined
@@ -1192,7 +1196,7 @@ def previous_start_kernel(previous, index, advance, trial, it, search, target, l
     config_to_reduced_kernel(previous, trial.x)
     if index >= 0:
         trial.x[index] += advance
-    if evaluate_kernel(trial, target, limits, m_inner, track):
+    if evaluate_kernel(trial, target, limits, m_inner, track, search.best):
         top = inner_max(trial)
         if top < search.best:
             search.best = top
@@ -1269,7 +1273,7 @@ def explore_setup_kernel(previous, schedule, it, ws, target, limits, m_inner, tr
         config_to_reduced_kernel(previous, x)
         explore_move_kernel(x, t % directions, fraction if t < directions else 2.0 * fraction,
                             limits.length_min, limits.length_max)  # fmt: skip
-        if not evaluate_kernel(probe, target, limits, m_inner, track):
+        if not evaluate_kernel(probe, target, limits, m_inner, track, best):
             continue
         moved = 0.0
         for i in range(k):
@@ -1329,7 +1333,7 @@ def refine_setup_kernel(ws, config, previous, target, limits, track, options, hi
         it.x[:] = full.x
         it.config[:] = full.config
         it.hints[:] = inner_hints
-        if evaluate_kernel(it, target, limits, m_inner, track):
+        if evaluate_kernel(it, target, limits, m_inner, track, np.inf):
             search.best = inner_max(it)
             ready = True
         if ready and options.second_start:
@@ -1367,7 +1371,7 @@ def refine_fine_kernel(full, ws, target, limits, track, options):
     full.x[:] = search.best_x
     full.config[:] = ws.warm_config
     full.hints[:] = ws.warm_hints
-    if not evaluate_kernel(full, target, limits, options.samples, track):
+    if not evaluate_kernel(full, target, limits, options.samples, track, np.inf):
         return False
     search.best = inner_max(full)
     search.best_x[:] = full.x

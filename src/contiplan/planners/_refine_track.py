@@ -43,13 +43,20 @@ _WINDOW = 1
 
 
 @refine_jit
-def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
+def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals, bound=np.inf):
     """Nearest point of each sample (S, 3) on ``vertices[:count]`` by local search from ``hints``.
 
     ``hints`` (S,) holds each sample's last nearest edge and is updated; ``dist2`` (S,) and
     ``residuals`` (S, 3) (sample minus nearest point) are written. Each distance is that of a
     real point of the polyline, so it bounds the exact distance from above.
+
+    With a finite ``bound`` (mm) the search stops at the first sample whose distance is not
+    below it (``sqrt(dist2) < bound`` false; NaN included), leaving the later samples' values
+    stale: a trial that must beat the bound cannot win then, and needs no more. Each sample's
+    search is independent of the others', so the values written are the same either way.
+    Returns whether every sample was searched (always, for ``np.inf``).
     """
+    bounded = bound < np.inf
     edges = count - 1
     for s in range(samples.shape[0]):
         px, py, pz = samples[s, 0], samples[s, 1], samples[s, 2]
@@ -100,6 +107,9 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals):
         residuals[s, 0] = rx
         residuals[s, 1] = ry
         residuals[s, 2] = rz
+        if bounded and not np.sqrt(best) < bound:
+            return False
+    return True
 
 
 @refine_jit
