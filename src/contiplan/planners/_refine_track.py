@@ -54,7 +54,7 @@ def local_nearest_kernel(samples, vertices, count, hints, dist2, residuals, boun
     below it (``sqrt(dist2) < bound`` false; NaN included), leaving the later samples' values
     stale: a trial that must beat the bound cannot win then, and needs no more. Each sample's
     search is independent of the others', so the values written are the same either way.
-    Returns whether every sample was searched (always, for ``np.inf``).
+    Returns whether every distance is below the bound (True for ``np.inf``).
     """
     bounded = bound < np.inf
     edges = count - 1
