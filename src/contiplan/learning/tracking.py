@@ -196,7 +196,8 @@ def segment_axes_kernel(config, joints, frames, i, m):
     return ax, ay, az, bx, by, bz, v1, s1
 
 
-@njit(cache=True)
+# inlined into its one caller, once a step: a call passes ~20 arrays in its records
+@njit(cache=True, inline="always")
 def body_running_max_kernel(state, k, m, track, count, worst2):
     """``max(worst2, d^2)``, ``d`` the deviation (mm) of the body of step ``k`` from ``Gamma_k``.
 
@@ -222,6 +223,7 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
     for i in range(n):
         length, theta = config[i], config[2 * n + i]
         spacing = length / (m - 1)  # arc length between samples, mm
+        per_mm = (m - 1) / length if length > 0.0 else 0.0  # samples a mm: no division a jump
         if arc0 + length <= reach:  # the whole segment is settled
             arc0 += length
             continue
@@ -245,8 +247,7 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
             arc = arc0 + arc_j
             if arc <= reach:
                 # straight to the first sample past reach (arc lengths are for bounds only)
-                if spacing > 0.0:
-                    j = max(j, min(m - 1, int((reach - arc0) / spacing)))
+                j = max(j, min(m - 1, int((reach - arc0) * per_mm)))
                 continue
             if curved:
                 while done < j:
@@ -267,8 +268,9 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
                     samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
                     found += 1
                     continue
-            if rough2 < skip2:
+            if rough2 < skip2:  # jump to the last sample settled now (the loop checks it)
                 reach = arc + cover - np.sqrt(rough2)
+                j = max(j, min(m - 1, int((reach - arc0) * per_mm)))
         arc0 += length
     # The unsettled samples exactly, largest bound first, until the bounds left are settled by
     # the maximum (with the margin: a cheap bound is exact only to round-off).
