@@ -268,7 +268,7 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
                     samples[found, 0], samples[found, 1], samples[found, 2] = i, j, edge
                     found += 1
                     continue
-            if rough2 < skip2:  # jump to the last sample settled now (the loop checks it)
+            if rough2 < skip2:  # past the samples this one settles, at once
                 reach = arc + cover - np.sqrt(rough2)
                 j = max(j, min(m - 1, int((reach - arc0) * per_mm)))
         arc0 += length
