@@ -222,11 +222,11 @@ def body_running_max_kernel(state, k, m, track, count, worst2):
     found = 0
     for i in range(n):
         length, theta = config[i], config[2 * n + i]
-        spacing = length / (m - 1)  # arc length between samples, mm
-        per_mm = (m - 1) / length if length > 0.0 else 0.0  # samples a mm: no division a jump
         if arc0 + length <= reach:  # the whole segment is settled
             arc0 += length
             continue
+        spacing = length / (m - 1)  # arc length between samples, mm
+        per_mm = (m - 1) / length if length > 0.0 else 0.0  # samples a mm: no division a jump
         # Cheap positions by angle addition (1 - cos and sin of j alpha), for the bound only.
         ox, oy, oz = joints[i, 0], joints[i, 1], joints[i, 2]
         curved = length * theta > STRAIGHT_MM
