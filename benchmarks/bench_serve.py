@@ -29,7 +29,9 @@ process's last wait, not from its send, so what the process did for other sessio
 never shortens a round trip (``from_tick`` counts those whose tick came while the process was
 busy); the p99 of every send's lag after its tick says how punctual the clients were.
 ``--realtime-priority N`` runs the server (``serve --realtime-priority N``) and every client at
-SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE). Multi-client
+SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE). ``--transport
+ipc`` serves over a Unix socket instead of loopback TCP, as for a controller on the robot's own
+computer. Multi-client
 rows pool every client's round trips; a second table gives each client's own median and p99. The
 server's resident size is read from /proc after the first second and at the end of the
 single-client run. CPU time a request (user and system, all threads, from /proc and
@@ -58,6 +60,7 @@ import os
 import select
 import subprocess
 import sys
+import tempfile
 import time
 from collections import deque
 
@@ -416,6 +419,13 @@ def _in_process(planner: str, points: np.ndarray, duration: float, evict_mb: flo
     return rows
 
 
+def _bind(transport: str) -> str:
+    """The server's endpoint: loopback TCP on a free port, or a Unix socket of this process."""
+    if transport == "tcp":
+        return "tcp://127.0.0.1:*"
+    return f"ipc://{tempfile.gettempdir()}/contiplan-bench-{os.getpid()}-{time.monotonic_ns()}"
+
+
 # --client-mode: the multi-client runs, by whether their sessions share one process.
 _CLIENT_MODES = {"processes": (False,), "one-process": (True,), "both": (False, True)}
 
@@ -426,11 +436,12 @@ def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[
     realtime = args.realtime_priority
     process = subprocess.Popen(
         [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
-         planner, "--bind", "tcp://127.0.0.1:*", "--busy-poll-ms", busy_ms,
+         planner, "--bind", _bind(args.transport), "--busy-poll-ms", busy_ms,
          *([] if realtime is None else ["--realtime-priority", str(realtime)])],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
+    label += "" if args.transport == "tcp" else f", {args.transport}"
     label += "" if realtime is None else f", real-time {realtime}"
     try:
         endpoint = process.stdout.readline().split()[3]
@@ -490,6 +501,10 @@ def main(argv: list[str] | None = None) -> int:
         "--evict-mb", type=float, default=0.0, metavar="MB",
         help="also the in-process rows with MB written before each request (e.g. 64, twice the "
         "last-level cache here): what a request costs with its caches cold (default: off)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--transport", choices=("tcp", "ipc"), default="tcp",
+        help="loopback TCP (default) or a Unix socket (ipc://), for a controller on this machine",
     )  # fmt: skip
     parser.add_argument("--planners", default="pahf,pahf-refine", help="comma-separated")
     parser.add_argument(

@@ -45,8 +45,11 @@ def _drive(bench, endpoint: str, phases: list[float], rate: float, duration: flo
     return results.get(timeout=1)
 
 
-def test_sessions_in_one_process_take_every_step(bench):
-    server = Server("sim3", "pahf", bind="tcp://127.0.0.1:*")
+@pytest.mark.parametrize("transport", ["tcp", "ipc"])
+def test_sessions_in_one_process_take_every_step(bench, transport):
+    bind = bench._bind(transport)
+    assert bind.startswith(f"{transport}://")
+    server = Server("sim3", "pahf", bind=bind)
     thread = serve_in_thread(server)
     try:
         rate, duration = 100.0, 0.6

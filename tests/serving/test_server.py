@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
+import stat
 import subprocess
 import sys
 import time
@@ -399,6 +401,59 @@ def test_binds_stay_on_loopback_without_curve(tmp_path):
         check_bind("tcp://0.0.0.0:5555", True, None)
     with pytest.raises(InvalidInputError, match="endpoint"):
         check_bind("127.0.0.1:5555", False, None)
+
+
+def _serves_a_step(endpoint: str) -> bool:
+    with Client(endpoint, timeout_s=5) as client:
+        return client.step([0.0, 0.5, 172.0])["step"] == 1
+
+
+def test_an_ipc_bind_destroys_nothing(tmp_path):
+    """libzmq deletes what is at an ipc path before it binds: a file, a link or a folder there
+    is refused and kept, a live server's socket is refused (that server goes on), and only a
+    socket nobody listens on is replaced."""
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    link = tmp_path / "link"
+    link.symlink_to(precious)
+    for path in (precious, link, tmp_path):
+        with pytest.raises(InvalidInputError, match="not a socket"):
+            Server("sim3", "pahf", bind=f"ipc://{path}")
+    assert precious.read_text() == "keep me" and link.readlink() == precious
+    with pytest.raises(InvalidInputError, match="NUL"):
+        Server("sim3", "pahf", bind=f"ipc://{precious}\0")
+
+    live, thread = _start(bind=f"ipc://{tmp_path / 'live.sock'}")
+    try:
+        with pytest.raises(InvalidInputError, match="in use"):
+            Server("sim3", "pahf", bind=live.endpoint)
+        assert _serves_a_step(live.endpoint)
+    finally:
+        live.stop()
+        thread.join(10)
+
+    stale = tmp_path / "stale.sock"
+    left = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    left.bind(str(stale))
+    left.close()  # the file stays, with nobody listening: what a killed server leaves
+    assert stat.S_ISSOCK(os.lstat(stale).st_mode)
+    server, thread = _start(bind=f"ipc://{stale}")
+    try:
+        assert _serves_a_step(server.endpoint)
+    finally:
+        server.stop()
+        thread.join(10)
+
+
+def test_cli_refuses_an_ipc_path_it_would_destroy(tmp_path, capsys):
+    from contiplan.cli import main
+
+    precious = tmp_path / "notes.txt"
+    precious.write_text("keep me")
+    assert main(["serve", "--robot", "sim3", "--bind", f"ipc://{precious}"]) == 2
+    err = capsys.readouterr().err
+    assert "not a socket" in err and err.count("\n") == 1
+    assert precious.read_text() == "keep me"
 
 
 def test_curve_lets_in_only_known_clients(tmp_path):

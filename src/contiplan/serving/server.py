@@ -21,6 +21,8 @@ import ipaddress
 import math
 import os
 import signal
+import socket as unix_socket
+import stat
 import sys
 import threading
 import time
@@ -135,7 +137,46 @@ def check_bind(endpoint: str, allow_remote: bool, curve: CurveKeys | None) -> st
             f"{endpoint} is not a loopback address: the server binds 127.0.0.1 only, unless "
             "--allow-remote is given with CURVE keys"
         )
+    transport, _, address = endpoint.partition("://")
+    if transport == "ipc":
+        _check_ipc_path(address)
     return endpoint
+
+
+def _check_ipc_path(address: str) -> None:
+    """InvalidInputError if an ``ipc://`` path names something binding would destroy.
+
+    libzmq's bind first deletes whatever is at the path (to clear a socket left by a server that
+    died), so a file, a link or a live server's socket there would be lost. Only a socket that
+    nobody listens on is left to be replaced; ``*`` (a fresh name chosen by libzmq) and Linux's
+    abstract names (``@name``) have no file.
+    """
+    if address == "*" or address.startswith("@"):
+        return
+    if "\0" in address:
+        raise InvalidInputError("an ipc:// path cannot hold a NUL byte")
+    try:
+        mode = os.lstat(address).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise InvalidInputError(f"cannot bind ipc://{address}: {exc.strerror}") from None
+    if not stat.S_ISSOCK(mode):
+        raise InvalidInputError(
+            f"ipc://{address} exists and is not a socket (binding would delete it); "
+            "choose a path where nothing is"
+        )
+    probe = unix_socket.socket(unix_socket.AF_UNIX, unix_socket.SOCK_STREAM)
+    probe.settimeout(1.0)
+    try:
+        probe.connect(address)
+    except (ConnectionRefusedError, FileNotFoundError):
+        return  # a socket left behind: nobody listens on it
+    except OSError as exc:
+        raise InvalidInputError(f"cannot bind ipc://{address}: {exc.strerror}") from None
+    finally:
+        probe.close()
+    raise InvalidInputError(f"ipc://{address} is in use: another server listens on it")
 
 
 def check_record_dir(record_dir: object) -> FilePath:
