@@ -31,12 +31,11 @@ busy); the p99 of every send's lag after its tick says how punctual the clients 
 ``--realtime-priority N`` runs the server (``serve --realtime-priority N``) and every client at
 SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE). ``--transport
 ipc`` serves over a Unix socket instead of loopback TCP, as for a controller on the robot's own
-computer. Multi-client
-rows pool every client's round trips; a second table gives each client's own median and p99. The
-server's resident size is read from /proc after the first second and at the end of the
-single-client run. CPU time a request (user and system, all threads, from /proc and
-``time.process_time``) is given for the server and for the clients together: unlike round trips,
-it hardly depends on the load.
+computer. Multi-client rows pool every client's round trips; a second table gives each client's
+own median and p99. The server's resident size is read from /proc after the first second and
+at the end of the single-client run. CPU time a request (user and system, all threads, from
+/proc and ``time.process_time``) is given for the server and for the clients together: unlike
+round trips, it hardly depends on the load.
 
 A first pair of rows per planner is the server's own work for a step request in this process,
 without a socket, in CPU time (``time.thread_time``, which load on other cores does not

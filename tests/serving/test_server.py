@@ -431,6 +431,7 @@ def test_an_ipc_bind_destroys_nothing(tmp_path):
     finally:
         live.stop()
         thread.join(10)
+    assert not (tmp_path / "live.sock").exists()  # the server removes the socket file it made
 
     stale = tmp_path / "stale.sock"
     left = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -440,9 +441,12 @@ def test_an_ipc_bind_destroys_nothing(tmp_path):
     server, thread = _start(bind=f"ipc://{stale}")
     try:
         assert _serves_a_step(server.endpoint)
+        os.rename(stale, tmp_path / "moved.sock")  # the server's socket, moved away
+        stale.write_text("made since")  # and a file in its place, not the server's to remove
     finally:
         server.stop()
         thread.join(10)
+    assert stale.read_text() == "made since" and (tmp_path / "moved.sock").exists()
 
 
 def test_cli_refuses_an_ipc_path_it_would_destroy(tmp_path, capsys):

@@ -179,6 +179,30 @@ def _check_ipc_path(address: str) -> None:
     raise InvalidInputError(f"ipc://{address} is in use: another server listens on it")
 
 
+def _ipc_socket_file(endpoint: str) -> tuple[str, int, int] | None:
+    """The path, device and inode of the socket file a bound ``ipc://`` endpoint made, if any."""
+    transport, _, address = endpoint.partition("://")
+    if transport != "ipc" or address.startswith("@"):
+        return None
+    try:
+        info = os.lstat(address)
+    except OSError:
+        return None  # nothing to remove on close
+    return address, info.st_dev, info.st_ino
+
+
+def _remove_ipc_socket_file(socket_file: tuple[str, int, int] | None) -> None:
+    """Delete the server's own socket file on close (libzmq leaves it): only if the path still
+    holds that very socket, not one another server has bound there since."""
+    if socket_file is None:
+        return
+    address, device, inode = socket_file
+    with contextlib.suppress(OSError):
+        info = os.lstat(address)
+        if (info.st_dev, info.st_ino) == (device, inode) and stat.S_ISSOCK(info.st_mode):
+            os.unlink(address)
+
+
 def check_record_dir(record_dir: object) -> FilePath:
     """``record_dir`` as an absolute, resolved folder; InvalidInputError unless it is one."""
     if not isinstance(record_dir, str | os.PathLike):
@@ -518,6 +542,7 @@ class Server:
         # Larger requests are dropped by libzmq, which also disconnects their sender.
         socket.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
         authenticator = None
+        socket_file = None
         try:
             if self.curve_keys is not None:
                 from zmq.auth.thread import ThreadAuthenticator
@@ -532,6 +557,7 @@ class Server:
             except zmq.ZMQError as exc:
                 raise InvalidInputError(f"cannot bind {self.bind}: {exc}") from None
             self.endpoint = socket.getsockopt_string(zmq.LAST_ENDPOINT)
+            socket_file = _ipc_socket_file(self.endpoint)
             self.ready.set()
             if announce is not None:
                 announce(self.endpoint)
@@ -567,6 +593,7 @@ class Server:
             if authenticator is not None:
                 authenticator.stop()
             context.term()
+            _remove_ipc_socket_file(socket_file)
             self.ready.clear()
 
     def _drain(self, socket: Any, zmq: Any) -> None:
