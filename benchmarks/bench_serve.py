@@ -29,7 +29,9 @@ process's last wait, not from its send, so what the process did for other sessio
 never shortens a round trip (``from_tick`` counts those whose tick came while the process was
 busy); the p99 of every send's lag after its tick says how punctual the clients were.
 ``--realtime-priority N`` runs the server (``serve --realtime-priority N``) and every client at
-SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE). ``--transport
+SCHED_FIFO priority N, as real-time controllers would run (root or CAP_SYS_NICE).
+``--cpu-latency-us US`` runs the server with ``serve --cpu-latency-us US``, whose CPU latency
+request holds every CPU of the machine, the clients' too, while it serves. ``--transport
 ipc`` serves over a Unix socket instead of loopback TCP, as for a controller on the robot's own
 computer. Multi-client rows pool every client's round trips; a second table gives each client's
 own median and p99. The server's resident size is read from /proc after the first second and
@@ -432,18 +434,23 @@ _CLIENT_MODES = {"processes": (False,), "one-process": (True,), "both": (False, 
 def _served_rows(planner: str, busy_ms: str, points: np.ndarray, args) -> tuple[list, list]:
     """One client at ``args.rate``, then ``args.clients`` at once, against a served process;
     the rows, and the multi-client run's per-client rows."""
-    realtime = args.realtime_priority
+    realtime, latency = args.realtime_priority, args.cpu_latency_us
     process = subprocess.Popen(
         [sys.executable, "-m", "contiplan.cli", "serve", "--robot", "sim3", "--planner",
          planner, "--bind", _bind(args.transport), "--busy-poll-ms", busy_ms,
-         *([] if realtime is None else ["--realtime-priority", str(realtime)])],
+         *([] if realtime is None else ["--realtime-priority", str(realtime)]),
+         *([] if latency is None else ["--cpu-latency-us", str(latency)])],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     label = "" if float(busy_ms) == 0 else f", busy poll {busy_ms} ms"
     label += "" if args.transport == "tcp" else f", {args.transport}"
     label += "" if realtime is None else f", real-time {realtime}"
+    label += "" if latency is None else f", CPU latency {latency} us"
     try:
-        endpoint = process.stdout.readline().split()[3]
+        announced = process.stdout.readline().split()
+        if len(announced) < 4:  # it refused to start, and said why on stderr
+            raise SystemExit(f"bench_serve: the server did not start (exit {process.wait()})")
+        endpoint = announced[3]
         load = _load()
         single = _run_clients(endpoint, points, args.rate, args.duration, 1, False, process.pid,
                               measure_rss=True, realtime=realtime)  # fmt: skip
@@ -513,6 +520,11 @@ def main(argv: list[str] | None = None) -> int:
         "--realtime-priority", type=int, metavar="N",
         help="run the server (serve --realtime-priority N) and the clients at SCHED_FIFO "
         "priority N (root or CAP_SYS_NICE)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--cpu-latency-us", type=int, metavar="US",
+        help="run the server with serve --cpu-latency-us US (Linux CPU latency QoS, held "
+        "machine-wide while it serves, so for the clients too; root)",
     )  # fmt: skip
     args = parser.parse_args(argv)
 

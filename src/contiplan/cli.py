@@ -358,6 +358,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         allow_remote=args.allow_remote, curve=curve, cycle_s=args.cycle,
         target_period_s=args.target_period, busy_poll_s=args.busy_poll_ms / 1000.0,
         record_dir=args.record_dir, realtime_priority=args.realtime_priority,
+        cpu_latency_us=args.cpu_latency_us,
     )  # fmt: skip
 
     def announce(endpoint: str) -> None:
@@ -553,6 +554,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--realtime-priority", type=int, metavar="N",
         help="serve at SCHED_FIFO priority N (1-99; root or CAP_SYS_NICE): a shorter tail on a "
         "loaded machine, but the server's work then preempts ordinary processes",
+    )  # fmt: skip
+    serve.add_argument(
+        "--cpu-latency-us", type=int, metavar="US",
+        help="hold every CPU to wake within US us while serving (Linux CPU latency QoS; root): "
+        "0 keeps idle CPUs polling, a faster round trip, but busy CPUs machine-wide",
     )  # fmt: skip
     serve.set_defaults(func=_cmd_serve)
 

@@ -7,6 +7,7 @@ import os
 import signal
 import socket
 import stat
+import struct
 import subprocess
 import sys
 import time
@@ -22,12 +23,18 @@ from contiplan.kinematics.robot import BUILTIN_ROBOTS  # noqa: E402
 from contiplan.paths.path import Path  # noqa: E402
 from contiplan.planners.registry import make_planner  # noqa: E402
 from contiplan.scenarios import SIM3_PATHS  # noqa: E402
-from contiplan.serving import Client, CurveKeys, Server, Session  # noqa: E402
+from contiplan.serving import (  # noqa: E402
+    Client,
+    CurveKeys,
+    Server,
+    Session,
+    latency,
+)
+from contiplan.serving.latency import realtime  # noqa: E402
 from contiplan.serving.protocol import MAX_TARGETS_PER_REQUEST  # noqa: E402
 from contiplan.serving.server import (  # noqa: E402
     check_bind,
     is_loopback_endpoint,
-    realtime,
     serve_in_thread,
 )
 
@@ -530,6 +537,10 @@ def test_setpoints_over_the_socket():
          "real-time priority is an integer from 1 to 99"),
         (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*",
           "--realtime-priority", "100"], "real-time priority is an integer from 1 to 99"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*", "--cpu-latency-us", "-1"],
+         "CPU latency is an integer from 0 to 1000000 us"),
+        (["serve", "--robot", "sim3", "--bind", "tcp://127.0.0.1:*",
+          "--cpu-latency-us", "1000001"], "CPU latency is an integer from 0 to 1000000 us"),
         (["view", "--live"], "needs --robot"),
         (["view"], "needs result file"),
         (["view", "--live", "--robot", "sim3", "r.json"], "no result files"),
@@ -592,3 +603,59 @@ def test_a_realtime_server_serves_at_its_priority_and_leaves_it_behind():
     with realtime(2):
         assert os.sched_getscheduler(0) == os.SCHED_FIFO
     assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before
+
+
+def _held_cpu_latency_us() -> int | None:
+    """The kernel's CPU latency limit now, read from its device (None where unreadable)."""
+    try:
+        with open("/dev/cpu_dma_latency", "rb", buffering=0) as device:
+            return struct.unpack("=i", device.read(4))[0]
+    except OSError:
+        return None
+
+
+def test_a_cpu_latency_server_holds_its_request_while_it_serves_and_withdraws_it():
+    """With cpu_latency_us the kernel's limit is at most that while the server serves and as
+    before once it stops; where the system has no such device or refuses it, the server
+    refuses to start with one line."""
+    before = _held_cpu_latency_us()
+    try:
+        with latency.cpu_latency(5):
+            pass
+    except InvalidInputError:
+        server = Server("sim3", "pahf", bind=LOCAL, cpu_latency_us=5)
+        with pytest.raises(InvalidInputError, match="CPU latency") as raised:
+            serve_in_thread(server)
+        assert "\n" not in str(raised.value)
+        return
+    if before <= 5:
+        pytest.skip("another process holds the CPU latency at 5 us or less already")
+    assert _held_cpu_latency_us() == before  # the block's request is withdrawn
+    server, thread = _start(cpu_latency_us=5)
+    try:
+        socket = _req(server.endpoint)
+        assert _ask(socket, b'{"op": "state"}')["ok"]
+        assert _held_cpu_latency_us() <= 5
+        socket.close(linger=0)
+    finally:
+        server.stop()
+        thread.join(10)
+    assert _held_cpu_latency_us() == before
+
+
+@pytest.mark.parametrize("device, reason", [("missing", "lacks"), ("folder", "cannot hold")])
+def test_a_cpu_latency_the_system_cannot_give_is_one_line(device, reason, tmp_path, monkeypatch):
+    """No CPU latency device, or one that cannot be opened for writing: InvalidInputError with
+    one line, and nothing written."""
+    path = tmp_path / "cpu_dma_latency"
+    if device == "folder":
+        path.mkdir()
+    monkeypatch.setattr(latency, "CPU_LATENCY_DEVICE", str(path))
+    with pytest.raises(InvalidInputError, match=reason) as raised, latency.cpu_latency(0):
+        pytest.fail("the block ran without the request")
+    assert "\n" not in str(raised.value)
+    assert path.is_dir() if device == "folder" else not path.exists()  # nothing made
+    assert latency.check_cpu_latency(None) is None
+    for bad in (-1, 1_000_001, 1.5, True, "0"):
+        with pytest.raises(InvalidInputError, match="CPU latency is an integer"):
+            latency.check_cpu_latency(bad)

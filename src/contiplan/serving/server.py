@@ -39,6 +39,12 @@ from contiplan.errors import (
     MissingDependencyError,
 )
 from contiplan.paths.path import DEFAULT_STEP_MM
+from contiplan.serving.latency import (
+    check_cpu_latency,
+    check_realtime_priority,
+    cpu_latency,
+    realtime,
+)
 from contiplan.serving.protocol import (
     MAX_MESSAGE_BYTES,
     ProtocolError,
@@ -296,47 +302,6 @@ class _Job:
 MAX_BUSY_POLL_S = 1.0
 
 
-def check_realtime_priority(priority: object) -> int | None:
-    """``priority`` if it is None or a SCHED_FIFO priority this system has (1..99 on Linux);
-    else InvalidInputError."""
-    if priority is None:
-        return None
-    if not hasattr(os, "sched_setscheduler"):
-        raise InvalidInputError("a real-time priority needs Linux (sched_setscheduler)")
-    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
-    if isinstance(priority, bool) or not isinstance(priority, int) or not low <= priority <= high:
-        raise InvalidInputError(
-            f"the real-time priority is an integer from {low} to {high}, got {priority!r:.40}"
-        )
-    return priority
-
-
-@contextlib.contextmanager
-def realtime(priority: int | None) -> Any:
-    """The calling thread, and the threads it starts meanwhile (ZeroMQ's), at SCHED_FIFO
-    ``priority`` (none when None); its scheduling as before afterwards.
-
-    Raises:
-        InvalidInputError: The system does not permit it (root or CAP_SYS_NICE, or an
-            RLIMIT_RTPRIO of at least ``priority``, is needed).
-    """
-    if priority is None:
-        yield
-        return
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError as exc:
-        raise InvalidInputError(
-            f"real-time priority {priority} not permitted ({exc.strerror}): it needs root, "
-            "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority"
-        ) from None
-    try:
-        yield
-    finally:
-        os.sched_setscheduler(0, policy, param)
-
-
 class Server:
     """The steering server.
 
@@ -367,6 +332,11 @@ class Server:
             core from any ordinary process at once, which cuts the round trip's tail on a
             loaded machine; but the server, busy-polling or planning a long ``step_many``,
             then holds that core from them too (docs/serving.md#latency). Default None.
+        cpu_latency_us: Hold every CPU of the machine to wake within this many us while
+            serving (0-1,000,000; Linux's CPU latency QoS, root): with 0 idle CPUs poll instead
+            of halting, so a request finds a CPU awake, which cuts the round trip's median and
+            tail, at the cost of idle CPUs kept busy, machine-wide (docs/serving.md#latency).
+            Default None.
 
     Attributes:
         endpoint: The bound endpoint, once serving.
@@ -390,9 +360,11 @@ class Server:
         busy_poll_s: float = 0.0,
         record_dir: str | os.PathLike | None = None,
         realtime_priority: int | None = None,
+        cpu_latency_us: int | None = None,
     ) -> None:
         self.bind = check_bind(bind, allow_remote, curve)
         self.realtime_priority = check_realtime_priority(realtime_priority)
+        self.cpu_latency_us = check_cpu_latency(cpu_latency_us)
         self.allow_remote = allow_remote
         self.record_dir = None if record_dir is None else check_record_dir(record_dir)
         if not (isinstance(busy_poll_s, int | float) and 0 <= busy_poll_s <= MAX_BUSY_POLL_S):
@@ -532,7 +504,7 @@ class Server:
         between threads).
         """
         zmq = require_zmq()
-        with realtime(self.realtime_priority):
+        with cpu_latency(self.cpu_latency_us), realtime(self.realtime_priority):
             self._serve(zmq, poll_ms, announce)
 
     def _serve(self, zmq: Any, poll_ms: int, announce: Any) -> None:
