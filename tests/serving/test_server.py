@@ -643,18 +643,26 @@ def test_a_cpu_latency_server_holds_its_request_while_it_serves_and_withdraws_it
     assert _held_cpu_latency_us() == before
 
 
-@pytest.mark.parametrize("device, reason", [("missing", "lacks"), ("folder", "cannot hold")])
+@pytest.mark.parametrize(
+    "device, reason",
+    [("missing", "lacks"), ("folder", "cannot hold"), ("file", "not a device")],
+)
 def test_a_cpu_latency_the_system_cannot_give_is_one_line(device, reason, tmp_path, monkeypatch):
-    """No CPU latency device, or one that cannot be opened for writing: InvalidInputError with
-    one line, and nothing written."""
+    """No CPU latency device, one that cannot be opened for writing, or a regular file in its
+    place: InvalidInputError with one line, and nothing made or written."""
     path = tmp_path / "cpu_dma_latency"
     if device == "folder":
         path.mkdir()
+    elif device == "file":
+        path.write_bytes(b"not ours")
     monkeypatch.setattr(latency, "CPU_LATENCY_DEVICE", str(path))
     with pytest.raises(InvalidInputError, match=reason) as raised, latency.cpu_latency(0):
         pytest.fail("the block ran without the request")
     assert "\n" not in str(raised.value)
-    assert path.is_dir() if device == "folder" else not path.exists()  # nothing made
+    if device == "missing":
+        assert not path.exists()
+    elif device == "file":
+        assert path.read_bytes() == b"not ours"
     assert latency.check_cpu_latency(None) is None
     for bad in (-1, 1_000_001, 1.5, True, "0"):
         with pytest.raises(InvalidInputError, match="CPU latency is an integer"):

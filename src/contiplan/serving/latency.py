@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import struct
 from typing import Any
 
@@ -113,6 +114,8 @@ def cpu_latency(latency_us: int | None) -> Any:
             f"write access to {CPU_LATENCY_DEVICE}"
         ) from None
     try:
+        if not stat.S_ISCHR(os.fstat(device).st_mode):  # a file put there is not ours to write
+            raise InvalidInputError(f"{CPU_LATENCY_DEVICE} is not a device: no CPU latency held")
         try:
             os.write(device, struct.pack("=i", latency_us))  # a 4-byte write: a binary s32
         except OSError as exc:
