@@ -647,9 +647,14 @@ def test_a_cpu_latency_server_holds_its_request_while_it_serves_and_withdraws_it
     "device, reason",
     [("missing", "lacks"), ("folder", "cannot hold"), ("file", "not a device")],
 )
-def test_a_cpu_latency_the_system_cannot_give_is_one_line(device, reason, tmp_path, monkeypatch):
+def test_a_cpu_latency_the_system_cannot_give_is_one_line(
+    device, reason, tmp_path, monkeypatch, capsys
+):
     """No CPU latency device, one that cannot be opened for writing, or a regular file in its
-    place: InvalidInputError with one line, and nothing made or written."""
+    place: InvalidInputError with one line (from ``serve``: one line, exit status 2, nothing
+    served), and nothing made or written."""
+    from contiplan.cli import main
+
     path = tmp_path / "cpu_dma_latency"
     if device == "folder":
         path.mkdir()
@@ -659,6 +664,10 @@ def test_a_cpu_latency_the_system_cannot_give_is_one_line(device, reason, tmp_pa
     with pytest.raises(InvalidInputError, match=reason) as raised, latency.cpu_latency(0):
         pytest.fail("the block ran without the request")
     assert "\n" not in str(raised.value)
+    argv = ["serve", "--robot", "sim3", "--planner", "pahf", "--bind", LOCAL]
+    assert main([*argv, "--cpu-latency-us", "0"]) == 2
+    out, err = capsys.readouterr()
+    assert reason in err and err.count("\n") == 1 and "serving" not in out
     if device == "missing":
         assert not path.exists()
     elif device == "file":
