@@ -645,14 +645,19 @@ def test_a_cpu_latency_server_holds_its_request_while_it_serves_and_withdraws_it
 
 @pytest.mark.parametrize(
     "device, reason",
-    [("missing", "lacks"), ("folder", "cannot hold"), ("file", "not a device")],
+    [
+        ("missing", "lacks"),
+        ("folder", "cannot hold"),
+        ("file", "not a device"),
+        ("fifo", "cannot hold"),
+    ],
 )
 def test_a_cpu_latency_the_system_cannot_give_is_one_line(
     device, reason, tmp_path, monkeypatch, capsys
 ):
-    """No CPU latency device, one that cannot be opened for writing, or a regular file in its
-    place: InvalidInputError with one line (from ``serve``: one line, exit status 2, nothing
-    served), and nothing made or written."""
+    """No CPU latency device, one that cannot be opened for writing (a folder, a FIFO nobody
+    reads), or a regular file in its place: InvalidInputError with one line (from ``serve``:
+    one line, exit status 2, nothing served), and nothing made or written."""
     from contiplan.cli import main
 
     path = tmp_path / "cpu_dma_latency"
@@ -660,6 +665,8 @@ def test_a_cpu_latency_the_system_cannot_give_is_one_line(
         path.mkdir()
     elif device == "file":
         path.write_bytes(b"not ours")
+    elif device == "fifo":
+        os.mkfifo(path)  # nobody reads it: a blocking open would hang
     monkeypatch.setattr(latency, "CPU_LATENCY_DEVICE", str(path))
     with pytest.raises(InvalidInputError, match=reason) as raised, latency.cpu_latency(0):
         pytest.fail("the block ran without the request")

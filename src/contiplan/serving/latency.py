@@ -95,14 +95,16 @@ def cpu_latency(latency_us: int | None) -> Any:
     which keeps it busy (power, heat, and on a virtual machine the host's CPU time).
 
     Raises:
-        InvalidInputError: The system has no CPU latency QoS device, or does not permit the
-            request (the device is root's unless a udev rule gives it to a group).
+        InvalidInputError: The system has no CPU latency QoS device (or something else is at
+            its path), or does not permit the request (the device is root's unless a udev
+            rule gives it to a group).
     """
     if latency_us is None:
         yield
         return
     try:
-        device = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | os.O_CLOEXEC)
+        # non-blocking: a FIFO in the device's place must not hang the server
+        device = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | os.O_CLOEXEC | os.O_NONBLOCK)
     except FileNotFoundError:
         raise InvalidInputError(
             f"a CPU latency limit needs Linux's CPU latency QoS ({CPU_LATENCY_DEVICE}), "
