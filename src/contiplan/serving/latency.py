@@ -36,11 +36,7 @@ def check_realtime_priority(priority: object) -> int | None:
     if not hasattr(os, "sched_setscheduler"):
         raise InvalidInputError("a real-time priority needs Linux (sched_setscheduler)")
     low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
-    if isinstance(priority, bool) or not isinstance(priority, int) or not low <= priority <= high:
-        raise InvalidInputError(
-            f"the real-time priority is an integer from {low} to {high}, got {priority!r:.40}"
-        )
-    return priority
+    return _integer_in(priority, low, high, "real-time priority")
 
 
 @contextlib.contextmanager
@@ -74,16 +70,16 @@ def check_cpu_latency(latency_us: object) -> int | None:
     else InvalidInputError."""
     if latency_us is None:
         return None
-    if (
-        isinstance(latency_us, bool)
-        or not isinstance(latency_us, int)
-        or not 0 <= latency_us <= MAX_CPU_LATENCY_US
-    ):
+    return _integer_in(latency_us, 0, MAX_CPU_LATENCY_US, "CPU latency", " us")
+
+
+def _integer_in(value: object, low: int, high: int, what: str, unit: str = "") -> int:
+    """``value`` if it is an integer (not a bool) in ``low..high``; else InvalidInputError."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise InvalidInputError(
-            f"the CPU latency is an integer from 0 to {MAX_CPU_LATENCY_US} us, "
-            f"got {latency_us!r:.40}"
+            f"the {what} is an integer from {low} to {high}{unit}, got {value!r:.40}"
         )
-    return latency_us
+    return value
 
 
 @contextlib.contextmanager
